@@ -52,7 +52,7 @@ def parse_request(raw: bytes) -> dict:
 
 
 class ControlServer:
-    def __init__(self, ctx: zmq.Context, endpoint: str, wake: threading.Event, curve=None,
+    def __init__(self, ctx: zmq.Context, endpoint: str, wake, curve=None,
                  answer_timeout: float = 1.5):
         from imud.security import apply_server
 
@@ -104,7 +104,7 @@ class ControlServer:
             return error(str(exc))
         p = Pending(req)
         self._queue.put(p)
-        self.wake.set()
+        self.wake.alert()   # the consumer leaves its jitted loop to answer
         if p.done.wait(self.answer_timeout):
             return p.reply
         with p.lock:

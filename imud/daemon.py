@@ -3,13 +3,15 @@
 Threads:
 
 - one per device (the driver's own) pushes stamped SI samples into the
-  device's ring and sets the shared ``wake`` event;
-- the consumer waits on ``wake`` (with a timeout, never polling busily),
-  takes every waiting sample of each device as one block, records it raw,
-  subtracts the gyro bias, runs the device's jitted core on it and
-  publishes raw, orientation and motion rows of the whole block at once,
-  segment reports, device status and the heartbeat. Control commands run
-  here too, between blocks, so they never race the cores;
+  device's ring and signals the shared ``wake`` (an eventfd);
+- the consumer runs imud.consumer.run, jitted and without the GIL: it waits
+  on ``wake``, takes every waiting sample of each device as one block, runs
+  the device's core on it (gyro bias and calibration first) and publishes
+  raw, orientation and motion rows of the whole block at once. It comes
+  back to Python here (same thread) for the rest: segment reports, device
+  status, the heartbeat, the watchdog, recording and bias capture (from the
+  history it keeps when asked), last values for new subscribers, and the
+  control commands, between blocks, so they never race the cores;
 - the control thread owns the REP socket and hands requests over;
 - the main thread waits for SIGTERM/SIGINT.
 
@@ -31,23 +33,19 @@ import numpy as np
 
 from imud import __version__, wire
 from imud.config import Config
+from imud.consumer import (C_BLOCKS, C_HIST_N, C_NSEG, C_SAMPLES, C_SEQ_GAPS, R_FIRST, Consumer,
+                           new_counters)
 from imud.core import layout
 from imud.errors import ConfigError, ImudError
-from imud.ring import Wake
+from imud.ring import Block, Wake
 
 log = logging.getLogger("imud.daemon")
 
-ORI_COLS = wire.COLUMNS[wire.ORIENTATION][1:]
-MOTION_COLS = wire.COLUMNS[wire.MOTION][1:]
-# columns of [seq, layout.OUT_COLS] that make the orientation and motion rows (one
-# np.take each: cheaper per block than assembling them from slices)
-ORI_TAKE = np.array([0] + [1 + layout.OUT[c] for c in ORI_COLS])
-MOTION_TAKE = np.array([0] + [1 + layout.OUT[c] for c in MOTION_COLS])
-_F8 = np.dtype("<f8")
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-MAX_WAIT = 0.1  # s: longest sleep of the consumer (late-subscriber answer, control latency)
+MAX_WAIT = 0.1  # s: longest the consumer stays in its jitted loop without a reason to leave
 SUB_POLL = 0.01  # s: shortest time between two looks for new subscriptions (each costs a
-                 # syscall in ZeroMQ; once per sample was a few % of the consumer's CPU)
+                 # syscall in ZeroMQ)
+STATUS_MIN_GAP = 0.1  # s: shortest time between two status messages of a device
 
 
 def _notify(state: str) -> None:
@@ -144,30 +142,26 @@ class DeviceRunner:
     """A device, its core and what the consumer counts about it."""
 
     def __init__(self, dev, info, core, core_cfg):
+        self.index = 0         # position in the consumer's arrays
+        self.counters = new_counters()   # the jitted consumer's, imud.consumer.C_*
         self.dev = dev
         self.name = dev.name
         self.info = info
         self.core = core
         self.core_cfg = core_cfg
-        self.topics = {k: wire.topic(self.name, k) for k in wire.KIND_NAMES}
-        self.topic_raw = self.topics[wire.RAW]
-        self.topic_ori = self.topics[wire.ORIENTATION]
-        self.topic_mot = self.topics[wire.MOTION]
-        self.bias = np.zeros(3)
-        self.has_bias = False  # bias is not all zero (checked once per block, cheaper than .any())
+        self.bias = np.zeros(3)    # gyro bias captured at run time (core.set_runtime_gyro_bias)
         self.capture: BiasCapture | None = None
         self.last_capture: dict | None = None
-        self.next_seq: int | None = None
-        self.samples = 0
-        self.blocks = 0
-        self.seq_gaps = 0      # samples missing between published ones (device gaps and overruns)
-        self.errors = 0        # blocks the core failed on
         self.segments = 0
-        self.last_overruns = 0
+        self.seen = (0, 0)         # ring overruns and seq gaps the last status reported
         self.status_dirty = True
         self.last_status = 0.0
         self.rate_mark = (time.monotonic(), 0)
         self.rate_hz = 0.0
+
+    samples = property(lambda self: int(self.counters[C_SAMPLES]))
+    blocks = property(lambda self: int(self.counters[C_BLOCKS]))
+    seq_gaps = property(lambda self: int(self.counters[C_SEQ_GAPS]))  # device gaps and overruns
 
     def raw_columns(self) -> list[str]:
         return wire.COLUMNS[wire.RAW] + list(self.info.extra_cols)
@@ -187,22 +181,12 @@ class DeviceRunner:
             "samples": self.samples, "blocks": self.blocks, "seq_gaps": self.seq_gaps,
             "overruns": ring.overruns, "ring_fill": len(ring), "ring_capacity": ring.capacity,
             "rate_hz": round(self.rate_hz, 2), "nominal_rate_hz": self.info.rate_hz,
-            "core_errors": self.errors, "segments": self.segments,
+            "segments": self.segments,
             "core": _plain(getattr(self.core, "counters", None)),
             "snapshot": _plain(self.core.snapshot()) if hasattr(self.core, "snapshot") else None,
             "gyro_bias": self.bias.tolist(),
             "bias_capture": (self.capture.to_dict() if self.capture else self.last_capture),
         }
-
-    def count_seq(self, first: int, last: int, n: int) -> None:
-        """Count the samples missing before and inside a block of ``n`` (seq ``first``..``last``)."""
-        missing = last - first + 1 - n                   # gaps inside the block
-        if self.next_seq is not None and first > self.next_seq:
-            missing += first - self.next_seq             # gap before it
-        if missing > 0:
-            self.seq_gaps += missing
-            self.status_dirty = True
-        self.next_seq = last + 1
 
 
 # --------------------------------------------------------------------------
@@ -212,7 +196,7 @@ class Daemon:
     def __init__(self, cfg: Config):
         self.cfg = cfg
         self.dcfg = cfg.daemon
-        self.wake = Wake()   # set by drivers (per sample), control and status; the consumer waits
+        self.wake = Wake()   # signalled by drivers (per sample), alerted by control and status
         self.stopping = threading.Event()
         self._devices_stopped = threading.Event()
         self.runners: list[DeviceRunner] = []
@@ -220,6 +204,7 @@ class Daemon:
         self.recorder = None
         self.record_path: str | None = None
         self.pub = None
+        self.consumer: Consumer | None = None
         self.control = None
         self.ctx = None
         self.auth = None
@@ -252,9 +237,11 @@ class Daemon:
         return None
 
     def open_devices(self) -> None:
+        from imud.consumer import warm
         from imud.devices import make_device
         from imud.pipeline import make_core
 
+        warm()   # before any driver runs
         for i, dc in enumerate(self.cfg.devices):
             try:
                 dev = make_device(dc, self._on_status)
@@ -265,21 +252,16 @@ class Daemon:
                 info = dev.info()
                 core_cfg = self.cfg.device_core(dc)
                 core = make_core(core_cfg, info.rate_hz)
-                self._warm(core)
             except BaseException:
                 dev.close()  # not in self.runners yet: shutdown() would not close it
                 raise
             dev.ring.wake = self.wake
             r = DeviceRunner(dev, info, core, core_cfg)
+            r.index = len(self.runners)
             self.runners.append(r)
             self.by_name[r.name] = r
             log.info("device %s: %s %s serial %s at %g Hz", r.name, info.kind, info.model,
                      info.serial, info.rate_hz)
-
-    @staticmethod
-    def _warm(core) -> None:
-        """Compile the core now (numba), not on the first live block."""
-        core.process(np.empty((0, layout.N_IN)))
 
     def open_sockets(self, curve) -> None:
         import zmq
@@ -304,6 +286,11 @@ class Daemon:
         if not d.curve_data and not is_loopback(d.pub_endpoint):
             log.info("data socket %s is open to the network without CURVE (daemon.curve_data)",
                      d.pub_endpoint)
+        rs = self.runners
+        self.consumer = Consumer([r.name for r in rs], [r.dev.ring for r in rs],
+                                 [r.core for r in rs], [r.counters for r in rs], self.wake,
+                                 self.pub.sock.underlying)
+        self.pub.native = self.consumer
         log.info("publishing on %s%s, control on %s%s", self.pub.endpoint,
                  " (CURVE)" if d.curve_data else "", self.control.endpoint,
                  " (CURVE)" if curve is not None else "")
@@ -341,7 +328,7 @@ class Daemon:
             except Exception:
                 log.exception("device %s: stop failed", r.name)
         self._devices_stopped.set()
-        self.wake.set()
+        self.wake.alert()
         if self._consumer.is_alive():
             self._consumer.join(0.5)
         if self.control is not None:
@@ -363,7 +350,7 @@ class Daemon:
 
     def _on_status(self, dev, status) -> None:  # driver thread
         self._status_events.append(dev.name)
-        self.wake.set()
+        self.wake.alert()
 
     # ------------------------------------------------------------- consumer
     def _consume(self) -> None:
@@ -376,24 +363,26 @@ class Daemon:
             self.stopping.set()
 
     def _consume_loop(self) -> None:
-        now = time.monotonic()
-        next_hb = now
-        next_status = now
         from imud.sdnotify import watchdog_interval_s
 
+        now = time.monotonic()
+        next_hb = next_status = next_wd = now
         wd_period = (watchdog_interval_s() or 0.0) / 2
-        next_wd = now
-        next_sub_poll = now
+        sub_every_ns = int(SUB_POLL * 1e9)
+        batch_ns = int(self.dcfg.batch_period * 1e9)
         while True:
-            # the wait clears the wake: a sample pushed during the pass wakes the next one
-            self.wake.wait(min(MAX_WAIT, max(0.0, min(next_hb, next_status) - time.monotonic())))
-            pass_start = time.monotonic()
             final = self._devices_stopped.is_set()  # last pass: their final status is queued
+            until = min(now + MAX_WAIT, next_hb, next_status, next_wd if wd_period else next_hb)
+            if any(r.status_dirty for r in self.runners):
+                until = min(until, max(r.last_status for r in self.runners) + STATUS_MIN_GAP)
+            why = self.consumer.run(0 if final else int(until * 1e9), sub_every_ns, batch_ns)
+            if why & R_FIRST and not self.first_publish_ns:
+                self.first_publish_ns = time.monotonic_ns()
+                log.info("first sample published %.3f s after start", time.monotonic() - self.started)
+            # new subscribers get the last values before anything else is sent from Python
+            self.pub.poll_subscriptions()
             for r in self.runners:
-                self._process(r)
-            if pass_start >= next_sub_poll:
-                next_sub_poll = pass_start + SUB_POLL
-                self.pub.poll_subscriptions()
+                self._after_run(r)
             self.control.serve_pending(self.handle)
             while self._status_events:
                 name = self._status_events.popleft()
@@ -403,7 +392,7 @@ class Daemon:
                     self._publish_status(r)
             now = time.monotonic()
             for r in self.runners:
-                if r.status_dirty and now - r.last_status >= 0.1:
+                if r.status_dirty and now - r.last_status >= STATUS_MIN_GAP:
                     self._publish_status(r)
             if now >= next_status:
                 next_status = now + self.dcfg.status_period
@@ -417,72 +406,41 @@ class Daemon:
                 _notify("WATCHDOG=1")
             if final:
                 return
-            if self.dcfg.batch_period:
-                self.stopping.wait(self.dcfg.batch_period - (time.monotonic() - pass_start))
 
-    def _process(self, r: DeviceRunner) -> None:
-        ring = r.dev.ring
-        if ring.overruns != r.last_overruns:
-            r.last_overruns = ring.overruns
+    def _after_run(self, r: DeviceRunner) -> None:
+        """What the jitted loop left for Python: counters seen, segments, the history."""
+        c, cnt = self.consumer, r.counters
+        overruns, gaps = r.dev.ring.overruns, int(cnt[C_SEQ_GAPS])
+        if (overruns, gaps) != r.seen:
+            r.seen = (overruns, gaps)
             r.status_dirty = True
-        if len(ring) == 0:
-            return
-        blk = ring.pop_all()
-        n = len(blk)
+        if cnt[C_NSEG]:
+            for row in c.take_segments(r.index):
+                r.segments += 1
+                seg = dict(zip(layout.SEG_COLS, row.tolist()))
+                seg["device"] = r.name
+                self.pub.json(r.name, wire.SEGMENT, seg, time.monotonic_ns())
+        if cnt[C_HIST_N]:
+            self._take_history(r)
+
+    def _take_history(self, r: DeviceRunner) -> None:
+        raw, meta, state = self.consumer.take_history(r.index)
         if self.recorder is not None:
-            # every raw sample, before anything; the writer's own thread does the disk I/O
-            self.recorder.write_block(r.name, blk)
-        seq = blk.seq
-        first, last = int(seq[0]), int(seq[-1])
-        r.count_seq(first, last, n)
-        r.samples += n
-        r.blocks += 1
-        ns0, ns1 = int(blk.host_ns[0]), int(blk.host_ns[-1])
-        raw = blk.raw              # seq, data, extra: the wire's raw rows, a copy of the ring's
-        if raw is None:
-            raw = np.column_stack([seq, blk.data, blk.extra]).astype(_F8, copy=False)
-        data = blk.data            # a view of raw: not changed below (the recorder keeps it too)
-        if r.has_bias:
-            data = data.copy()     # raw rows go out as received, without the bias
-            data[:, layout.IN_GYR] -= r.bias
-        try:
-            out, segs = r.core.process(data)
-        except Exception as exc:
-            out = None
-            r.errors += 1
-            r.status_dirty = True
-            if r.errors <= 3 or r.errors % 1000 == 0:
-                log.error("device %s: core failed on a block of %d (%d so far): %r",
-                          r.name, n, r.errors, exc)
-        # raw, orientation and motion back to back, after the core (~10 us later for
-        # raw): ZeroMQ's I/O thread then wakes once for the three, not twice
-        pub = self.pub
-        pub.send_rows(r.topic_raw, wire.RAW, raw, first, ns0, ns1)
-        if not self.first_publish_ns:
-            self.first_publish_ns = time.monotonic_ns()
-            log.info("first sample published %.3f s after start", time.monotonic() - self.started)
-        if out is None:
-            return
-        seq_out = np.concatenate((raw[:, :1], out), axis=1)   # seq, then layout.OUT_COLS
-        pub.send_rows(r.topic_ori, wire.ORIENTATION, seq_out.take(ORI_TAKE, axis=1),
-                      first, ns0, ns1)
-        pub.send_rows(r.topic_mot, wire.MOTION, seq_out.take(MOTION_TAKE, axis=1),
-                      first, ns0, ns1)
-        for row in segs:
-            r.segments += 1
-            seg = dict(zip(layout.SEG_COLS, row.tolist()))
-            seg["device"] = r.name
-            pub.json(r.name, wire.SEGMENT, seg, ns1)
-        if r.capture is not None:
-            gyr_raw = blk.data[:, layout.IN_GYR]
-            if r.capture.feed(gyr_raw, out[:, layout.OUT["state"]]):
-                self._capture_finished(r)
+            # every raw sample as received; the writer's own thread does the disk I/O
+            self.recorder.write_block(r.name, Block.of(raw, meta))
+        if r.capture is not None and r.capture.feed(raw[:, 1:][:, layout.IN_GYR], state):
+            self._capture_finished(r)
+
+    def _keep_history(self) -> None:
+        """The jitted loop keeps raw rows and state for Python while recording or capturing."""
+        for r in self.runners:
+            self.consumer.keep_history(r.index, self.recorder is not None or r.capture is not None)
 
     def _capture_finished(self, r: DeviceRunner) -> None:
         c = r.capture
         if c.state == "done":
             r.bias = c.result
-            r.has_bias = bool(r.bias.any())
+            r.core.set_runtime_gyro_bias(r.bias)
             log.info("device %s: gyro bias captured over %d samples: %s rad/s", r.name, c.n,
                      np.array2string(r.bias, precision=6))
         else:
@@ -490,6 +448,7 @@ class Daemon:
         r.last_capture = c.to_dict()
         r.capture = None
         r.status_dirty = True
+        self._keep_history()
 
     def _log_state(self, r: DeviceRunner) -> None:
         st = r.dev.status
@@ -521,14 +480,18 @@ class Daemon:
         except OSError as exc:
             raise ImudError(f"cannot record to {path}: {exc.strerror}") from None
         self.record_path = str(path)
+        self._keep_history()
         log.info("recording to %s", path)
         return {"path": self.record_path}
 
     def _record_stop(self) -> dict:
         if self.recorder is None:
             raise ImudError("not recording")
+        for r in self.runners:   # what the jitted loop kept since the last look
+            self._take_history(r)
         rec, path = self.recorder, self.record_path
         self.recorder, self.record_path = None, None
+        self._keep_history()
         summary = rec.close()
         log.info("recording to %s stopped", path)
         return {"path": path, "summary": _plain(summary)}
@@ -573,6 +536,7 @@ class Daemon:
         for r in targets:
             r.core.reset()
             log.info("device %s: core state reset", r.name)
+        self.consumer.refresh()   # reset made new state arrays
         return {"reset": [r.name for r in targets]}
 
     def cmd_set(self, req):
@@ -588,6 +552,7 @@ class Daemon:
             r.core.set_params(**params)
             r.core_cfg = getattr(r.core, "cfg", None) or replace_validated(r.core_cfg, params, "core")
             log.info("device %s: core parameters set: %s", r.name, params)
+        self.consumer.refresh()   # new parameter arrays, maybe new windows
         return {"set": [r.name for r in targets], "params": params}
 
     def cmd_record_start(self, req):
@@ -608,15 +573,17 @@ class Daemon:
             r.capture = BiasCapture(float(seconds), r.info.rate_hz, self.dcfg.bias_capture_timeout + seconds)
             r.status_dirty = True
             log.info("device %s: gyro bias capture over the next %g s of rest", r.name, seconds)
+        self._keep_history()
         return {"capturing": [r.name for r in targets], "seconds": seconds}
 
     def cmd_bias_clear(self, req):
         targets = self._targets(req)
         for r in targets:
             r.bias = np.zeros(3)
-            r.has_bias = False
+            r.core.set_runtime_gyro_bias(None)
             r.capture = None
             r.status_dirty = True
+        self._keep_history()
         return {"cleared": [r.name for r in targets]}
 
     def cmd_ping(self, req):

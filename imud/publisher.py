@@ -1,6 +1,9 @@
 """The PUB side of the daemon: an XPUB socket that never blocks the core.
 
 Used from the consumer thread only (ZeroMQ sockets belong to one thread).
+The rows of raw, orientation and motion are sent from the same thread by
+its jitted loop (imud.consumer, ``native``), straight through libzmq;
+they count here and their last values are answered from here too.
 
 - Every send is non-blocking. Past a subscriber's high-water mark ZeroMQ
   drops messages to that subscriber alone; the others and the core go on.
@@ -16,7 +19,6 @@ Used from the consumer thread only (ZeroMQ sockets belong to one thread).
 from __future__ import annotations
 
 import logging
-import sys
 import time
 
 import numpy as np
@@ -30,7 +32,6 @@ _MORE = int(zmq.NOBLOCK) | int(zmq.SNDMORE)
 _LAST = int(zmq.NOBLOCK)
 _F8 = np.dtype("<f8")
 _pack = wire.HEADER.pack
-_LITTLE = sys.byteorder == "little"   # native float64 is the wire's <f8
 
 
 class Publisher:
@@ -51,6 +52,7 @@ class Publisher:
         self.errors = 0
         self.subscriptions = 0
         self.last_value_sends = 0
+        self.native = None   # imud.consumer.Consumer sending rows on this socket
 
     # ----------------------------------------------------------------- sending
     def _send(self, topic: bytes, kind: int, flags: int, first_seq: int, n_rows: int,
@@ -85,15 +87,6 @@ class Publisher:
         self._send(topic or wire.topic(device, kind), kind, 0, first_seq, rows.shape[0],
                    rows.shape[1], ns_first, ns_last, rows.tobytes())
 
-    def send_rows(self, topic: bytes, kind: int, rows: np.ndarray, first_seq: int,
-                  ns_first: int, ns_last: int) -> None:
-        """:meth:`rows` for a caller whose ``rows`` are 2-D float64 (no per-message checks;
-        ``tobytes`` gives row-major bytes whatever the memory layout)."""
-        if not _LITTLE:
-            rows = rows.astype(_F8)
-        n_rows, n_cols = rows.shape
-        self._send(topic, kind, 0, first_seq, n_rows, n_cols, ns_first, ns_last, rows.tobytes())
-
     def json(self, device: str, kind: int, obj: dict, ns: int = 0) -> None:
         self._send(wire.topic(device, kind), kind, wire.FLAG_JSON, -1, 0, 0, ns, ns,
                    wire.encode_json(obj))
@@ -110,7 +103,10 @@ class Publisher:
                 continue  # unsubscribe
             self.subscriptions += 1
             prefix = msg[1:]
-            for topic, (header, payload) in list(self._last.items()):
+            last = list(self._last.items())
+            if self.native is not None:
+                last += [(t, (h, p)) for t, h, p in self.native.last_values()]
+            for topic, (header, payload) in last:
                 if topic.startswith(prefix):
                     h = bytearray(header)
                     h[7] |= wire.FLAG_LAST_VALUE
@@ -121,9 +117,14 @@ class Publisher:
                         self.errors += 1
 
     def counters(self) -> dict:
-        return {"endpoint": self.endpoint, "sent": self.sent, "errors": self.errors,
+        sent, errors, topics = self.sent, self.errors, len(self._seq)
+        if self.native is not None:
+            sent += self.native.sent
+            errors += self.native.errors
+            topics += sum(1 for _ in self.native.last_values())
+        return {"endpoint": self.endpoint, "sent": sent, "errors": errors,
                 "subscriptions": self.subscriptions, "last_value_sends": self.last_value_sends,
-                "topics": len(self._seq)}
+                "topics": topics}
 
     def close(self) -> None:
         self.sock.close(0)

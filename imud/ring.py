@@ -1,11 +1,13 @@
-"""Single-producer single-consumer ring of samples, numpy-backed.
+"""Single-producer single-consumer ring of samples, numpy-backed, lock-free.
 
 The driver thread (producer) writes a sample into the slot after the last
-published one, then publishes it by advancing ``head``; the consumer reads
+published one, then publishes it by advancing ``head``; the consumer copies
 every slot between ``tail`` and ``head`` as one block, then advances
-``tail``. Each counter is written by one side only, and CPython makes the
-counter store visible only after the slot writes that precede it, so no lock
-is needed.
+``tail``. Each counter is written by one side only and a memory fence sits
+between a slot and its counter (imud.native.fence), so no lock is needed and
+the consumer may run without the GIL (imud.consumer). Both sides are jitted
+functions over the ring's arrays, :func:`ring_push` and :func:`ring_take`;
+the :class:`Ring` methods call them.
 
 When the ring is full the producer drops the new sample and counts an
 overrun; its sequence number is still used, so the consumer sees the gap.
@@ -14,47 +16,65 @@ Nothing is overwritten while the consumer may be reading it.
 
 from __future__ import annotations
 
-import threading
+import os
+import select
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from imud.core.layout import N_IN
+from imud.native import eventfd_signal, fence
+
+# ring.ctr: one counter per 64-byte cache line, so producer and consumer do not share one
+HEAD, TAIL, OVERRUNS = 0, 8, 16
+_N_CTR = 24
 
 
 class Wake:
-    """A wake-up flag for one waiting consumer, on a single lock: cheaper than
-    ``threading.Event`` (a Condition, a new lock and several acquires per wait),
-    which matters at one wake per sample.
+    """The consumer's wake-up, an eventfd: drivers signal it per sample (also from
+    jitted code, by its ``fd``), the consumer waits on it with a timeout.
 
-    ``set()`` from any thread; ``wait(timeout)`` in the consumer returns True
-    if it was set and clears it in the same step (a set during the pass that
-    follows wakes the next wait at once, so nothing is missed); ``clear()``
-    drops a pending wake.
+    ``set()`` wakes the consumer; ``alert()`` also raises ``flags[0]`` so that
+    the consumer's jitted loop returns to Python (control requests, device
+    status, stop); ``wait(timeout)`` returns True if it was set and clears it in
+    the same step (a set during the pass that follows wakes the next wait at
+    once, so nothing is missed).
     """
 
-    __slots__ = ("_lock",)
+    __slots__ = ("fd", "flags", "_scratch")
 
     def __init__(self):
-        self._lock = threading.Lock()
-        self._lock.acquire()        # held = not set
+        self.fd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)
+        self.flags = np.zeros(1, np.int64)
+        self._scratch = np.zeros(1, np.int64)
 
     def set(self) -> None:
-        try:
-            self._lock.release()
-        except RuntimeError:        # already set
-            pass
+        os.eventfd_write(self.fd, 1)
+
+    def alert(self) -> None:
+        self.flags[0] = 1
+        os.eventfd_write(self.fd, 1)   # a syscall: the flag is visible before the wake
 
     def is_set(self) -> bool:
-        return not self._lock.locked()
+        return bool(select.select([self.fd], [], [], 0)[0])
 
     def wait(self, timeout: float | None = None) -> bool:
-        if timeout is None:
-            return self._lock.acquire()
-        return self._lock.acquire(timeout=max(0.0, timeout))
+        if not select.select([self.fd], [], [], None if timeout is None else max(0.0, timeout))[0]:
+            return False
+        self.clear()
+        return True
 
     def clear(self) -> None:
-        self._lock.acquire(blocking=False)
+        try:
+            os.eventfd_read(self.fd)
+        except BlockingIOError:
+            pass
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
 
 
 @dataclass
@@ -76,8 +96,66 @@ class Block:
     def __len__(self) -> int:
         return len(self.seq)
 
+    @classmethod
+    def of(cls, raw: np.ndarray, meta: np.ndarray) -> "Block":
+        """The block over ``raw`` rows (seq, data, extra) and their (host_ns, seq) ``meta``."""
+        return cls(raw[:, 1:_IN_END], meta[:, 0], meta[:, 1], raw[:, _IN_END:], raw)
+
 
 _IN_END = 1 + N_IN
+
+
+@njit(cache=True, nogil=True)
+def ring_push(rows, meta, ctr, row, extra, n_extra_given, host_ns, seq, wake_fd, scratch):
+    """Producer: write one sample into the next slot and publish it; False when full.
+
+    ``row``: layout.IN_COLS; ``extra``: the extra columns, used when
+    ``n_extra_given`` (else NaN). Signals the eventfd ``wake_fd`` (< 0: none).
+    """
+    cap = rows.shape[0]
+    head = ctr[HEAD]
+    if head - ctr[TAIL] >= cap:
+        ctr[OVERRUNS] += 1
+        return False
+    slot = rows[head % cap]
+    slot[0] = seq
+    for c in range(N_IN):
+        slot[1 + c] = row[c]
+    for c in range(rows.shape[1] - _IN_END):
+        slot[_IN_END + c] = extra[c] if n_extra_given else np.nan
+    m = meta[head % cap]
+    m[0] = host_ns
+    m[1] = seq
+    fence()                 # the slot is complete before head says so
+    ctr[HEAD] = head + 1
+    eventfd_signal(wake_fd, scratch)
+    return True
+
+
+@njit(cache=True, nogil=True)
+def ring_take(rows, meta, ctr, max_n):
+    """Consumer: copy out every published sample (at most ``max_n``; < 0: all) and
+    release their slots. Returns (rows (n, W) float64, meta (n, 2) int64), C-contiguous."""
+    tail = ctr[TAIL]
+    n = ctr[HEAD] - tail
+    fence()                 # read head before the slots it covers
+    if max_n >= 0 and max_n < n:
+        n = max_n
+    cap = rows.shape[0]
+    raw = np.empty((n, rows.shape[1]))
+    mt = np.empty((n, 2), np.int64)
+    i = tail % cap
+    first = min(n, cap - i)          # up to the end of the arrays, then from their start
+    raw[:first] = rows[i:i + first]
+    mt[:first] = meta[i:i + first]
+    raw[first:] = rows[:n - first]
+    mt[first:] = meta[:n - first]
+    fence()                 # copied before the slots are handed back
+    ctr[TAIL] = tail + n
+    return raw, mt
+
+
+_NO_EXTRA = np.empty(0)
 
 
 class Ring:
@@ -85,21 +163,34 @@ class Ring:
 
     Two arrays of slots, so that taking a block is two slice copies: float64
     rows laid out as the wire's raw rows (seq, layout.IN_COLS, extra columns)
-    and int64 (host_ns, seq) pairs.
+    and int64 (host_ns, seq) pairs; ``ctr`` holds head, tail and overruns.
     """
 
-    def __init__(self, capacity: int, n_extra: int = 0, wake=None):
+    def __init__(self, capacity: int, n_extra: int = 0, wake: Wake | None = None):
         if capacity < 2:
             raise ValueError("ring capacity must be >= 2")
         self.capacity = int(capacity)
         self.n_extra = int(n_extra)
         self._rows = np.full((self.capacity, _IN_END + self.n_extra), np.nan)
         self._meta = np.zeros((self.capacity, 2), np.int64)   # host_ns, seq
-        self._head = 0       # samples published (producer writes)
-        self._tail = 0       # samples consumed (consumer writes)
+        self.ctr = np.zeros(_N_CTR, np.int64)
         self.next_seq = 0    # producer's next sequence number
-        self.overruns = 0    # samples dropped because the ring was full (producer writes)
-        self.wake = wake     # optional Wake (or threading.Event) set after each publish (consumer waits on it)
+        self._scratch = np.zeros(1, np.int64)
+        self.wake = wake     # the consumer's Wake, signalled after each publish
+
+    @property
+    def wake(self) -> Wake | None:
+        return self._wake
+
+    @wake.setter
+    def wake(self, wake: Wake | None) -> None:
+        self._wake = wake
+        self._wake_fd = -1 if wake is None else wake.fd
+
+    @property
+    def overruns(self) -> int:
+        """Samples dropped because the ring was full."""
+        return int(self.ctr[OVERRUNS])
 
     # ---------------------------------------------------------------- producer
     def push(self, row: np.ndarray, host_ns: int, extra: np.ndarray | None = None,
@@ -113,42 +204,18 @@ class Ring:
         if seq is None:
             seq = self.next_seq
         self.next_seq = seq + 1
-        head = self._head
-        if head - self._tail >= self.capacity:
-            self.overruns += 1
-            return False
-        i = head % self.capacity
-        slot = self._rows[i]
-        slot[0] = seq
-        slot[1:_IN_END] = row
-        if self.n_extra:
-            slot[_IN_END:] = np.nan if extra is None else extra
-        meta = self._meta[i]
-        meta[0] = host_ns
-        meta[1] = seq
-        self._head = head + 1  # publish
-        if self.wake is not None:
-            self.wake.set()
-        return True
+        if extra is None:
+            return ring_push(self._rows, self._meta, self.ctr, row, _NO_EXTRA, False, host_ns, seq,
+                             self._wake_fd, self._scratch)
+        return ring_push(self._rows, self._meta, self.ctr, row, np.asarray(extra, np.float64), True,
+                         host_ns, seq, self._wake_fd, self._scratch)
 
     # ---------------------------------------------------------------- consumer
     def pop_all(self, max_n: int | None = None) -> Block:
         """Take every published sample (at most ``max_n``) as one block."""
-        tail = self._tail
-        n = self._head - tail
-        if max_n is not None:
-            n = max(0, min(n, int(max_n)))  # a negative max_n must not move tail back
-        i = tail % self.capacity
-        j = i + n
-        if j <= self.capacity:   # one run of slots: slice copies (cheaper than fancy indexing)
-            raw = self._rows[i:j].copy()
-            meta = self._meta[i:j].copy()
-        else:                    # wraps: the end of the arrays, then their start
-            k = j - self.capacity
-            raw = np.concatenate((self._rows[i:], self._rows[:k]))
-            meta = np.concatenate((self._meta[i:], self._meta[:k]))
-        self._tail = tail + n  # release the slots only after copying them
-        return Block(raw[:, 1:_IN_END], meta[:, 0], meta[:, 1], raw[:, _IN_END:], raw)
+        raw, meta = ring_take(self._rows, self._meta, self.ctr,
+                              -1 if max_n is None else max(0, int(max_n)))
+        return Block.of(raw, meta)
 
     def __len__(self) -> int:
-        return self._head - self._tail
+        return int(self.ctr[HEAD] - self.ctr[TAIL])

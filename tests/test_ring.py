@@ -158,7 +158,7 @@ def test_stress_no_gap_without_a_counted_overrun(fast_thread_switching):
 
 def test_stress_with_backpressure_is_lossless_and_wakes_consumer(fast_thread_switching):
     total = 100_000
-    ring, seq = run_stress(capacity=1024, total=total, producer_waits=True, wake=threading.Event())
+    ring, seq = run_stress(capacity=1024, total=total, producer_waits=True, wake=Wake())
     assert ring.overruns == 0
     assert np.array_equal(seq, np.arange(total))
 

@@ -93,6 +93,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from numba import njit
 
 from imud.core import layout as L
@@ -762,3 +764,51 @@ def process_block(block, out, segs, pf, pi, offp, sf, si, wv, ws, zvb):
             sf[F_LAST + k] = out[nrows - 1, k]
         sf[F_LAST + O_FLAGS] = 0.0
     return n_seg
+
+
+# ---- calibration applied to a block before the kernel (cal: float64 (N_CAL,)) ----
+CAL_RUNTIME_BIAS = 0   # 3 + on: gyro bias captured at run time (daemon bias_capture), rad/s
+CAL_GYRO_BIAS = 4      # 3 + on: the calibration file's gyro bias, rad/s
+CAL_HARD_IRON = 8      # 3 + on: magnetometer hard iron, uT
+CAL_SOFT_IRON = 12     # 9 (row-major) + on: magnetometer soft iron
+N_CAL = 22
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def calibrate_block(block, cal):
+    """gyr - runtime bias - bias, mag <- S (mag - h): a copy of ``block``, or ``block`` itself
+    when nothing is on."""
+    rb, gb = cal[CAL_RUNTIME_BIAS + 3] != 0, cal[CAL_GYRO_BIAS + 3] != 0
+    hi, si = cal[CAL_HARD_IRON + 3] != 0, cal[CAL_SOFT_IRON + 9] != 0
+    if not (rb or gb or hi or si):
+        return block
+    b = block.copy()
+    for i in range(b.shape[0]):
+        for k in range(3):
+            if rb:
+                b[i, 4 + k] -= cal[CAL_RUNTIME_BIAS + k]
+            if gb:
+                b[i, 4 + k] -= cal[CAL_GYRO_BIAS + k]
+            if hi:
+                b[i, 7 + k] -= cal[CAL_HARD_IRON + k]
+        if si:
+            mx, my, mz = b[i, 7], b[i, 8], b[i, 9]
+            for k in range(3):
+                s = CAL_SOFT_IRON + 3 * k
+                b[i, 7 + k] = cal[s] * mx + cal[s + 1] * my + cal[s + 2] * mz
+    return b
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def core_step(block, cal, pf, pi, offp, sf, si, wv, ws, zvb):
+    """One block through calibration and :func:`process_block`: (out, segments).
+
+    The one path of both imud.core.pipeline.Core.process and the daemon's
+    jitted consumer (imud.consumer), so live and replay agree bit for bit.
+    """
+    b = calibrate_block(block, cal)
+    n = b.shape[0]
+    out = np.empty((n, L.N_OUT))
+    segs = np.empty((n // 2 + 1, L.N_SEG))
+    m = process_block(b, out, segs, pf, pi, offp, sf, si, wv, ws, zvb)
+    return out, segs[:m].copy()

@@ -78,8 +78,19 @@ class Core:
         if gravity_ref is not None and not (1.0 <= float(gravity_ref) <= 20.0):
             raise ValueError(f"gravity_ref must be a gravity magnitude in m/s^2, got {gravity_ref!r}")
         self.gravity_ref = None if gravity_ref is None else float(gravity_ref)
+        self.cal = self._cal_vector()   # kernel.calibrate_block's input, changed in place only
         self._set_cfg(cfg)
         self.reset()
+
+    def _cal_vector(self) -> np.ndarray:
+        cal = np.zeros(K.N_CAL)
+        for at, value in ((K.CAL_GYRO_BIAS, self.gyro_bias), (K.CAL_HARD_IRON, self.mag_hard_iron),
+                          (K.CAL_SOFT_IRON, self.mag_soft_iron)):
+            if value is not None:
+                v = value.ravel()
+                cal[at:at + len(v)] = v
+                cal[at + len(v)] = 1.0
+        return cal
 
     # ---- parameters
     def _set_cfg(self, cfg: CoreConfig) -> None:
@@ -173,18 +184,6 @@ class Core:
         self._alloc_window()
         self._zvb = np.zeros((self._zv_capacity(), 5))
 
-    def _calibrate(self, block: np.ndarray) -> np.ndarray:
-        if self.gyro_bias is None and self.mag_hard_iron is None and self.mag_soft_iron is None:
-            return block
-        b = block.copy()
-        if self.gyro_bias is not None:
-            b[:, L.IN_GYR] -= self.gyro_bias
-        if self.mag_hard_iron is not None:
-            b[:, L.IN_MAG] -= self.mag_hard_iron
-        if self.mag_soft_iron is not None:
-            b[:, L.IN_MAG] = b[:, L.IN_MAG] @ self.mag_soft_iron.T
-        return b
-
     def process(self, block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """block: float64 (N, N_IN), columns layout.IN_COLS (mag NaN = no reading).
 
@@ -194,13 +193,16 @@ class Core:
         block = np.asarray(block)
         if block.ndim != 2 or block.shape[1] != L.N_IN:
             raise ValueError(f"block must have shape (N, {L.N_IN}), got {block.shape}")
-        block = np.ascontiguousarray(self._calibrate(block), dtype=np.float64)
-        n = block.shape[0]
-        out = np.empty((n, L.N_OUT))
-        segs = np.empty((n // 2 + 1, L.N_SEG))
-        m = K.process_block(block, out, segs, self._pf, self._pi, self.offset_params,
-                            self._sf, self._si, self._wv, self._ws, self._zvb)
-        return out, segs[:m].copy()
+        return K.core_step(np.ascontiguousarray(block, dtype=np.float64), self.cal, self._pf,
+                           self._pi, self.offset_params, self._sf, self._si, self._wv, self._ws,
+                           self._zvb)
+
+    def set_runtime_gyro_bias(self, bias) -> None:
+        """A gyro bias (3,) rad/s measured while running, subtracted before the
+        calibration's own (None or zeros: none)."""
+        b = np.zeros(3) if bias is None else np.asarray(bias, float).reshape(3)
+        self.cal[K.CAL_RUNTIME_BIAS:K.CAL_RUNTIME_BIAS + 3] = b
+        self.cal[K.CAL_RUNTIME_BIAS + 3] = float(b.any())
 
     @property
     def counters(self) -> dict:

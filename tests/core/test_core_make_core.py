@@ -6,7 +6,9 @@ import pytest
 from core_synth import G0, block, cfg
 from imud.calibration.files import save_calibration
 from imud.calibration.model import Calibration, no_offset_model
+from imud.core import kernel as K
 from imud.core import layout as L
+from imud.core.pipeline import Core
 from imud.errors import ConfigError
 from imud.pipeline import make_core
 
@@ -28,11 +30,27 @@ def test_calibration_is_applied(tmp_path):
               np.tile([5.0, 10.0, -20.0], (n, 1)))
     out, _ = core.process(b)
     np.testing.assert_allclose(out[-1, O["qw"]:O["qw"] + 4], [1, 0, 0, 0], atol=1e-12)
-    np.testing.assert_allclose(core._calibrate(b)[0, L.IN_MAG], [0.0, 20.0, -40.0])
+    np.testing.assert_allclose(K.calibrate_block(b, core.cal)[0, L.IN_MAG], [0.0, 20.0, -40.0])
     assert core.has_offset_model and core.offset_params[0, 0, 0] == 0.05
     # offset_mode model uses it
     core = make_core(cfg(calibration=str(path), offset_mode="model"), 100.0)
     assert core.cfg.offset_mode == "model"
+
+
+def test_calibration_order_and_soft_iron_orientation():
+    # runtime bias and file bias both subtracted; mag <- S (mag - h) with S applied from the left
+    soft = np.array([[1.0, 0.2, 0.0], [0.0, 0.9, -0.1], [0.3, 0.0, 1.1]])
+    core = Core(cfg(), 100.0, gyro_bias=[0.01, 0.02, 0.03], mag_hard_iron=[1.0, -2.0, 3.0],
+                mag_soft_iron=soft)
+    core.set_runtime_gyro_bias([0.1, 0.0, -0.1])
+    b = block(np.tile([0, 0, G0], (2, 1)), np.tile([0.5, 0.5, 0.5], (2, 1)),
+              np.tile([10.0, 20.0, 30.0], (2, 1)))
+    c = K.calibrate_block(b, core.cal)
+    np.testing.assert_allclose(c[:, L.IN_GYR], [[0.39, 0.48, 0.57]] * 2, atol=1e-15)
+    np.testing.assert_allclose(c[:, L.IN_MAG], [soft @ [9.0, 22.0, 27.0]] * 2, atol=1e-12)
+    assert np.array_equal(b[:, L.IN_MAG], [[10.0, 20.0, 30.0]] * 2)   # the input is not changed
+    core.set_runtime_gyro_bias(None)
+    assert core.cal[K.CAL_RUNTIME_BIAS + 3] == 0
 
 
 def test_model_without_calibration_is_a_config_error(tmp_path):

@@ -123,7 +123,7 @@ def test_phidgets_and_xsens_in_one_daemon_share_one_time_axis(monkeypatch, tmp_p
         # complete: what arrived is contiguous to the last sample (the first ones went out
         # before the subscription reached the publisher: ZeroMQ's slow joiner), and the daemon
         # published every sample its driver took, without a gap
-        assert np.all(np.diff(seq) == 1), f"{name}: sequence gaps"
+        assert np.all(np.diff(seq) == 1), f"{name}: sequence gaps after {seq[np.flatnonzero(np.diff(seq) != 1)]}"
         r = runners[name]
         assert r.samples == seq[-1] + 1 and r.seq_gaps == 0
         # (a sample the Xsens driver reads while the daemon shuts down can come after the

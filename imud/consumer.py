@@ -1,0 +1,315 @@
+"""The consumer's hot path, jitted and without the GIL: rings -> core -> ZeroMQ.
+
+:func:`run` waits on the daemon's eventfd, takes every waiting sample of
+each device as one block (imud.ring.ring_take), runs it through the core
+(imud.core.kernel.core_step, the same call replay makes) and sends its raw,
+orientation and motion rows to the PUB socket (imud.native.zmq_send, on
+pyzmq's socket, in the same thread that uses it from Python). It returns
+to Python only for what Python does: a deadline (heartbeat, status, the
+watchdog), an alert (control request, device status, stop), a finished
+motion segment, a sequence gap or overrun (status), a full history
+(recording, gyro bias capture), a new subscription (last values) or the
+first sample published. So a sample costs one thread wake and no Python.
+
+:class:`Consumer` holds the arrays :func:`run` works on, one typed list per
+kind with one entry per device (numba takes them as they are, no copies):
+the rings, the cores' parameters and state, per device counters (``C_*``),
+the motion segments not yet published, the history (raw rows and state kept
+for Python when it asks), and per topic the header of its last message
+(which is what a late subscriber is sent again) and that message's rows.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numba.typed import List
+
+from imud import wire
+from imud.core import kernel as K
+from imud.core import layout as L
+from imud.native import (ZMQ_DONTWAIT, ZMQ_EVENTS, ZMQ_POLLIN, ZMQ_SNDMORE, eventfd_wait,
+                         now_ns, sleep_until_ns, zmq_getsockopt, zmq_send)
+from imud.ring import HEAD, OVERRUNS, TAIL, ring_take
+
+# why run() returned (bits)
+R_DEADLINE, R_ALERT, R_SEGMENT, R_STATUS, R_HISTORY, R_SUBSCRIBE, R_FIRST = 0, 1, 2, 4, 8, 16, 32
+
+# per device counters (Consumer.counters[d])
+C_NEXT_SEQ = 0      # seq expected next (-1: none yet)
+C_SAMPLES = 1       # samples taken
+C_BLOCKS = 2        # blocks taken
+C_SEQ_GAPS = 3      # samples missing between taken ones (device gaps and overruns)
+C_OVERRUNS = 4      # ring overruns last seen
+C_NSEG = 5          # rows in the segment buffer
+C_SEG_LOST = 6      # segments that found the buffer full
+C_HIST_ON = 7       # 1: keep history (recording, bias capture)
+C_HIST_N = 8        # rows in the history
+C_HIST_LOST = 9     # rows that found the history full
+N_C = 10
+
+# publisher counters (Consumer.pub)
+P_SENT, P_ERRORS, P_FIRST_NS = 0, 1, 2
+
+KINDS = (wire.RAW, wire.ORIENTATION, wire.MOTION)
+ORI_IDX = np.array([L.OUT[c] for c in wire.COLUMNS[wire.ORIENTATION][1:]], np.int64)
+MOTION_IDX = np.array([L.OUT[c] for c in wire.COLUMNS[wire.MOTION][1:]], np.int64)
+O_STATE = L.OUT["state"]
+SEG_CAP = 64
+HISTORY_ROWS = 8192
+
+
+@njit(cache=True, nogil=True)
+def _send(sock, topic, hdr, rows, first, ns0, ns1, pub, ts):
+    """One message: topic, the 56-byte header (wire.HEADER, filled in place), the rows."""
+    hdr[1] += 1                                       # topic_seq
+    hdr[2] = first
+    hdr[3] = rows.shape[0] | (rows.shape[1] << 32)    # n_rows, n_cols
+    hdr[4] = ns0
+    hdr[5] = ns1
+    hdr[6] = now_ns(ts)
+    more = ZMQ_DONTWAIT | ZMQ_SNDMORE
+    if (zmq_send(sock, topic.ctypes.data, topic.shape[0], more) < 0
+            or zmq_send(sock, hdr.ctypes.data, 56, more) < 0
+            or zmq_send(sock, rows.ctypes.data, rows.size * 8, ZMQ_DONTWAIT) < 0):
+        pub[P_ERRORS] += 1
+    else:
+        pub[P_SENT] += 1
+
+
+@njit(cache=True, nogil=True)
+def _rows_of(seq_col, out, idx):
+    """[seq, out[:, idx]]: an orientation or motion message's rows."""
+    n = out.shape[0]
+    rows = np.empty((n, 1 + idx.shape[0]))
+    for i in range(n):
+        rows[i, 0] = seq_col[i]
+        for j in range(idx.shape[0]):
+            rows[i, 1 + j] = out[i, idx[j]]
+    return rows
+
+
+@njit(cache=True, nogil=True)
+def _service(d, sock, rings, metas, ctrs, cals, pfs, pis, offps, sfs, sis, wvs, wss, zvbs,
+             counters, segbufs, hraws, hmetas, hstates, topics, hdrs, lasts, pub, ts):
+    """Take, process and publish device ``d``'s waiting samples; returns R_* bits."""
+    why = 0
+    ctr, cnt = ctrs[d], counters[d]
+    if ctr[OVERRUNS] != cnt[C_OVERRUNS]:
+        cnt[C_OVERRUNS] = ctr[OVERRUNS]
+        why |= R_STATUS
+    if ctr[HEAD] - ctr[TAIL] <= 0:
+        return why
+    raw, meta = ring_take(rings[d], metas[d], ctr, -1)
+    n = raw.shape[0]
+    first, last = meta[0, 1], meta[n - 1, 1]
+    missing = last - first + 1 - n
+    if cnt[C_NEXT_SEQ] >= 0 and first > cnt[C_NEXT_SEQ]:
+        missing += first - cnt[C_NEXT_SEQ]
+    if missing > 0:
+        cnt[C_SEQ_GAPS] += missing
+        why |= R_STATUS
+    cnt[C_NEXT_SEQ] = last + 1
+    cnt[C_SAMPLES] += n
+    cnt[C_BLOCKS] += 1
+    ns0, ns1 = meta[0, 0], meta[n - 1, 0]
+    data = np.ascontiguousarray(raw[:, 1:1 + L.N_IN])
+    out, segs = K.core_step(data, cals[d], pfs[d], pis[d], offps[d], sfs[d], sis[d], wvs[d],
+                            wss[d], zvbs[d])
+    # raw, orientation and motion back to back: ZeroMQ's I/O thread wakes once for the three
+    ori = _rows_of(raw[:, 0], out, ORI_IDX)
+    mot = _rows_of(raw[:, 0], out, MOTION_IDX)
+    t = 3 * d
+    _send(sock, topics[t], hdrs[t], raw, first, ns0, ns1, pub, ts)
+    _send(sock, topics[t + 1], hdrs[t + 1], ori, first, ns0, ns1, pub, ts)
+    _send(sock, topics[t + 2], hdrs[t + 2], mot, first, ns0, ns1, pub, ts)
+    lasts[t], lasts[t + 1], lasts[t + 2] = raw, ori, mot
+    if pub[P_FIRST_NS] == 0:
+        pub[P_FIRST_NS] = ns1
+        why |= R_FIRST
+    if segs.shape[0]:
+        buf = segbufs[d]
+        for s in range(segs.shape[0]):
+            if cnt[C_NSEG] < buf.shape[0]:
+                buf[cnt[C_NSEG]] = segs[s]
+                cnt[C_NSEG] += 1
+            else:
+                cnt[C_SEG_LOST] += 1
+        why |= R_SEGMENT
+    if cnt[C_HIST_ON]:
+        hraw, hmeta, hstate = hraws[d], hmetas[d], hstates[d]
+        for i in range(n):
+            h = cnt[C_HIST_N]
+            if h >= hraw.shape[0]:
+                cnt[C_HIST_LOST] += n - i
+                break
+            hraw[h] = raw[i]
+            hmeta[h] = meta[i]
+            hstate[h] = out[i, O_STATE]
+            cnt[C_HIST_N] = h + 1
+        if 2 * cnt[C_HIST_N] >= hraw.shape[0]:
+            why |= R_HISTORY
+    return why
+
+
+@njit(cache=True, nogil=True)
+def run(wake_fd, flags, sock, until_ns, sub_every_ns, batch_ns, rings, metas, ctrs, cals, pfs,
+        pis, offps, sfs, sis, wvs, wss, zvbs, counters, segbufs, hraws, hmetas, hstates, topics,
+        hdrs, lasts, pub):
+    """Serve every device until ``until_ns`` (CLOCK_MONOTONIC) or something for Python: R_* bits.
+
+    Looks for new subscriptions on the XPUB socket at most every
+    ``sub_every_ns`` (each look is a syscall in ZeroMQ); with ``batch_ns`` > 0
+    a pass starts at most every ``batch_ns`` (fewer wakes, more latency).
+    """
+    ts = np.zeros(2, np.int64)
+    scratch = np.zeros(1, np.int64)
+    ev = np.zeros(2, np.int64)    # int value, size_t length for zmq_getsockopt
+    next_sub = 0
+    while True:
+        start = now_ns(ts)
+        why = 0
+        for d in range(len(rings)):
+            why |= _service(d, sock, rings, metas, ctrs, cals, pfs, pis, offps, sfs, sis, wvs,
+                            wss, zvbs, counters, segbufs, hraws, hmetas, hstates, topics, hdrs,
+                            lasts, pub, ts)
+        if flags[0] != 0:
+            why |= R_ALERT
+        if start >= next_sub:
+            next_sub = start + sub_every_ns
+            ev[0] = 0
+            ev[1] = 4
+            if zmq_getsockopt(sock, ZMQ_EVENTS, ev.ctypes.data, ev[1:].ctypes.data) == 0 \
+                    and (ev[0] & ZMQ_POLLIN):
+                why |= R_SUBSCRIBE
+        if why:
+            return why
+        if batch_ns > 0:
+            sleep_until_ns(min(start + batch_ns, until_ns), ts)
+        now = now_ns(ts)
+        if now >= until_ns:
+            return R_DEADLINE
+        eventfd_wait(wake_fd, (until_ns - now + 999_999) // 1_000_000, scratch)
+
+
+def new_counters() -> np.ndarray:
+    c = np.zeros(N_C, np.int64)
+    c[C_NEXT_SEQ] = -1
+    return c
+
+
+def _typed(arrays) -> List:
+    out = List()
+    for a in arrays:
+        out.append(a)
+    return out
+
+
+class Consumer:
+    """The arrays :func:`run` works on, for devices ``names`` with their ``rings``
+    (imud.ring.Ring), ``cores`` (imud.core.pipeline.Core) and ``counters`` (int64 arrays
+    made by :func:`new_counters`, shared with the caller); sending on the libzmq socket
+    ``sock_handle`` (pyzmq's ``Socket.underlying``)."""
+
+    def __init__(self, names, rings, cores, counters, wake, sock_handle: int):
+        self.wake = wake
+        self.sock = int(sock_handle)
+        self.cores = list(cores)
+        n = len(self.cores)
+        self.pub = np.zeros(4, np.int64)
+        # Python reads these arrays through plain lists (a typed list's item from Python
+        # is a jitted call, compiled on first use), the jitted loop through typed ones
+        self.py = {
+            "counters": list(counters),
+            "segbufs": [np.zeros((SEG_CAP, L.N_SEG)) for _ in range(n)],
+            "hraws": [np.zeros((HISTORY_ROWS, g._rows.shape[1])) for g in rings],
+            "hmetas": [np.zeros((HISTORY_ROWS, 2), np.int64) for _ in range(n)],
+            "hstates": [np.zeros(HISTORY_ROWS) for _ in range(n)],
+            "hdrs": [self._header(k) for _ in range(n) for k in KINDS],
+        }
+        for key, arrays in self.py.items():
+            setattr(self, key, _typed(arrays))
+        self.topic_names = [wire.topic(name, k) for name in names for k in KINDS]
+        self.topics = _typed(np.frombuffer(t, np.uint8).copy() for t in self.topic_names)
+        self.lasts = _typed(np.zeros((0, 1)) for _ in range(3 * n))
+        self.rings = _typed(g._rows for g in rings)
+        self.metas = _typed(g._meta for g in rings)
+        self.ctrs = _typed(g.ctr for g in rings)
+        self.refresh()
+
+    @staticmethod
+    def _header(kind: int) -> np.ndarray:
+        h = np.zeros(7, np.int64)
+        h[0] = np.frombuffer(wire.encode_header(kind, 0, 0, 0, 0, 0, 0, 0, 0)[:8], "<i8")[0]
+        h[1] = -1   # topic_seq of the last message sent: none yet
+        return h
+
+    def refresh(self) -> None:
+        """Take the cores' arrays again (after reset or set_params replaced some)."""
+        cores = self.cores
+        self.cals = _typed(c.cal for c in cores)
+        self.pfs = _typed(c._pf for c in cores)
+        self.pis = _typed(c._pi for c in cores)
+        self.offps = _typed(np.ascontiguousarray(c.offset_params) for c in cores)
+        self.sfs = _typed(c._sf for c in cores)
+        self.sis = _typed(c._si for c in cores)
+        self.wvs = _typed(c._wv for c in cores)
+        self.wss = _typed(c._ws for c in cores)
+        self.zvbs = _typed(c._zvb for c in cores)
+
+    def run(self, until_ns: int, sub_every_ns: int, batch_ns: int = 0) -> int:
+        """:func:`run` until ``until_ns``; the wake's alert flag is cleared first."""
+        self.wake.flags[0] = 0
+        return run(self.wake.fd, self.wake.flags, self.sock, until_ns, sub_every_ns, batch_ns,
+                   self.rings, self.metas, self.ctrs, self.cals, self.pfs, self.pis, self.offps,
+                   self.sfs, self.sis, self.wvs, self.wss, self.zvbs, self.counters, self.segbufs,
+                   self.hraws, self.hmetas, self.hstates, self.topics, self.hdrs, self.lasts,
+                   self.pub)
+
+    # ------------------------------------------------------------ for Python
+    sent = property(lambda self: int(self.pub[P_SENT]))       # messages sent
+    errors = property(lambda self: int(self.pub[P_ERRORS]))   # sends that failed
+
+    def take_segments(self, d: int) -> np.ndarray:
+        cnt = self.py["counters"][d]
+        segs = self.py["segbufs"][d][:cnt[C_NSEG]].copy()
+        cnt[C_NSEG] = 0
+        return segs
+
+    def keep_history(self, d: int, on: bool) -> None:
+        self.py["counters"][d][C_HIST_ON] = int(on)
+
+    def take_history(self, d: int):
+        """(raw rows, (host_ns, seq) rows, state) kept since the last take, copies."""
+        py = self.py
+        cnt = py["counters"][d]
+        h = int(cnt[C_HIST_N])
+        out = py["hraws"][d][:h].copy(), py["hmetas"][d][:h].copy(), py["hstates"][d][:h].copy()
+        cnt[C_HIST_N] = 0
+        return out
+
+    def last_values(self):
+        """(topic, header, payload) of the last message of each topic sent from here."""
+        for i, topic in enumerate(self.topic_names):
+            h = self.py["hdrs"][i]
+            if h[1] >= 0:
+                yield topic, h.tobytes(), self.lasts[i].tobytes()
+
+
+def warm() -> None:
+    """Compile (or load from numba's cache) the producer's and the consumer's jitted code
+    now, on a throw-away device: compiling holds the GIL for seconds, which a running
+    driver must not wait through."""
+    from imud.config import CoreConfig
+    from imud.core.pipeline import Core
+    from imud.ring import Ring, Wake
+
+    wake = Wake()
+    try:
+        ring = Ring(2, wake=wake)
+        ring.push(np.zeros(L.N_IN), 0)
+        c = Consumer(["warm"], [ring], [Core(CoreConfig(), 100.0)], [new_counters()], wake, 0)
+        c.run(0, 0)
+        list(c.last_values())
+    finally:
+        wake.close()

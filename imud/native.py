@@ -1,0 +1,118 @@
+"""C functions and memory fences for jitted code that runs without the GIL.
+
+The daemon's hot path (imud.consumer) waits, takes samples from the rings,
+runs the core and sends to ZeroMQ entirely in numba-compiled code: on a
+small machine a Python thread wake costs several times what the work of a
+sample does. The calls it needs are declared here by symbol name
+(``numba.types.ExternalFunction``), so numba's on-disk cache stays valid
+across processes: libc's clock, poll, read and write, and libzmq's
+``zmq_send`` / ``zmq_getsockopt`` on the very socket pyzmq created (its
+``underlying`` handle). Pointers are passed as ``uintp``
+(``array.ctypes.data``), which is how the C ABI passes them on the 64-bit
+Linux targets imud runs on (x86_64, aarch64).
+
+Only the sockets' hot sends go through here; everything else about them
+(options, CURVE, binding, the rare JSON messages) stays with pyzmq, in the
+same thread.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+
+import llvmlite.binding as llvm
+import zmq
+from numba import njit, types
+from numba.extending import intrinsic
+
+if sys.byteorder != "little":  # the wire is little-endian; the jitted path writes native words
+    raise ImportError("imud's live path needs a little-endian machine")
+
+CLOCK_MONOTONIC = 1
+TIMER_ABSTIME = 1
+POLLIN = 1
+ZMQ_DONTWAIT = 1
+ZMQ_SNDMORE = 2
+ZMQ_EVENTS = 15
+ZMQ_POLLIN = 1
+
+
+def _libzmq_path() -> str:
+    """The file of the libzmq pyzmq loaded (bundled or system), found in this process's maps."""
+    seen = []
+    with open("/proc/self/maps") as maps:
+        for line in maps:
+            path = line.rsplit(None, 1)[-1] if "/" in line else ""
+            if "zmq" in path and ".so" in path and path not in seen:
+                seen.append(path)
+    for path in sorted(seen, key=lambda p: "libzmq" not in p):   # the library first, then pyzmq's own
+        try:
+            if hasattr(ctypes.CDLL(path), "zmq_send"):
+                return path
+        except OSError:
+            continue
+    raise ImportError(f"cannot find the libzmq that pyzmq {zmq.__version__} uses (looked at {seen})")
+
+
+LIBZMQ = _libzmq_path()
+llvm.load_library_permanently(LIBZMQ)   # symbols by name for the JIT, also when loaded from cache
+
+_u, _i32, _i64 = types.uintp, types.int32, types.int64
+zmq_send = types.ExternalFunction("zmq_send", _i32(_u, _u, _u, _i32))
+zmq_getsockopt = types.ExternalFunction("zmq_getsockopt", _i32(_u, _i32, _u, _u))
+clock_gettime = types.ExternalFunction("clock_gettime", _i32(_i32, _u))
+clock_nanosleep = types.ExternalFunction("clock_nanosleep", _i32(_i32, _i32, _u, _u))
+poll = types.ExternalFunction("poll", _i32(_u, _u, _i32))
+read = types.ExternalFunction("read", _i64(_i32, _u, _u))
+write = types.ExternalFunction("write", _i64(_i32, _u, _u))
+
+
+@intrinsic
+def fence(typingctx):
+    """A sequentially consistent memory fence (LLVM ``fence seq_cst``).
+
+    The rings are lock-free across threads that share no lock: the producer
+    fences between writing a slot and publishing it by advancing ``head``,
+    the consumer between reading ``head`` and reading the slots. x86 orders
+    stores anyway, but the Raspberry Pi's arm64 does not.
+    """
+    def codegen(context, builder, signature, args):
+        builder.fence("seq_cst")
+        return context.get_dummy_value()
+
+    return types.void(), codegen
+
+
+@njit(cache=True, nogil=True)
+def now_ns(ts) -> int:
+    """CLOCK_MONOTONIC in ns (``ts``: int64[2] scratch for the timespec); time.monotonic_ns's axis."""
+    clock_gettime(CLOCK_MONOTONIC, ts.ctypes.data)
+    return ts[0] * 1_000_000_000 + ts[1]
+
+
+@njit(cache=True, nogil=True)
+def sleep_until_ns(deadline_ns, ts) -> None:
+    """Sleep to an absolute CLOCK_MONOTONIC time (returns at once if it has passed)."""
+    ts[0] = deadline_ns // 1_000_000_000
+    ts[1] = deadline_ns % 1_000_000_000
+    clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, ts.ctypes.data, 0)
+
+
+@njit(cache=True, nogil=True)
+def eventfd_signal(fd, scratch) -> None:
+    """Add 1 to an eventfd (``scratch``: int64[1]); fd < 0: nothing."""
+    if fd >= 0:
+        scratch[0] = 1
+        write(fd, scratch.ctypes.data, 8)
+
+
+@njit(cache=True, nogil=True)
+def eventfd_wait(fd, timeout_ms, scratch) -> bool:
+    """Wait up to ``timeout_ms`` for an eventfd to be signalled and clear it; True if it was."""
+    scratch[0] = fd | (POLLIN << 32)   # struct pollfd {int fd; short events; short revents}
+    r = poll(scratch.ctypes.data, 1, timeout_ms)
+    if r > 0:
+        read(fd, scratch.ctypes.data, 8)   # non-blocking fd: clears the count
+        return True
+    return False
