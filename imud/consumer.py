@@ -302,8 +302,10 @@ def warm() -> None:
     driver must not wait through."""
     from imud.config import CoreConfig
     from imud.core.pipeline import Core
+    from imud.devices.timebase import TimeBase
     from imud.ring import Ring, Wake
 
+    TimeBase(0.01).map(0.0, 0)
     wake = Wake()
     try:
         ring = Ring(2, wake=wake)

@@ -43,12 +43,20 @@ Why this axis:
 A sample whose device time does not advance (duplicate or out of order) is
 dropped and counted; ``map`` returns None for it. A non-finite device time
 is dropped likewise.
+
+The arithmetic is jitted functions over three arrays (parameters, state,
+counters; :func:`tb_map`, :func:`tb_restart`) so a jitted driver loop (the
+fake device's) maps its samples with the very code the Python drivers call
+through :class:`TimeBase`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
 
 
 @dataclass
@@ -60,6 +68,27 @@ class TimeBaseCounters:
     jumps: int = 0           # re-anchored because the device clock jumped ahead of the host's
     steps: int = 0           # offset stepped up (a whole window arrived late)
     clamped: int = 0         # t forced forward to stay monotonic (should stay 0)
+
+
+COUNTER_NAMES = tuple(TimeBaseCounters.__dataclass_fields__)
+C_MAPPED, C_BACKWARDS, C_BAD, C_RESTARTS, C_JUMPS, C_STEPS, C_CLAMPED = range(7)
+
+# parameters (float64): see TimeBase
+P_DT, P_WINDOW, P_MAX_SLEW, P_ACQUIRE_SLEW, P_FAST_AHEAD, P_STEP, P_AHEAD_TOL, P_RESTART_BACK, \
+    P_WRAP = range(9)
+N_P = 9
+# state (float64); the flags are 0/1
+S_OFFSET = 0          # applied host-minus-device offset (s), valid when S_HAS_OFFSET
+S_TARGET = 1          # offset the applied one slews towards
+S_WIN_MIN = 2         # smallest host-minus-device in this window
+S_WIN_START = 3       # device time the window began
+S_ANCHOR_DEV = 4      # device time of the last pairing on one sample
+S_LAST_DEV = 5        # last accepted device time (unwrapped), valid when S_HAS_LAST_DEV
+S_WRAP_BASE = 6       # added to the raw device time to unwrap it
+S_LAST_T = 7          # last time returned, valid when S_HAS_LAST_T
+S_LAST_HOST = 8       # host arrival (s) of the last accepted sample
+S_HAS_OFFSET, S_RESTART_PENDING, S_HAS_LAST_DEV, S_HAS_LAST_T = 9, 10, 11, 12
+N_S = 13
 
 
 class TimeBase:
@@ -86,129 +115,144 @@ class TimeBase:
         if not (nominal_dt_s > 0 and math.isfinite(nominal_dt_s)):
             raise ValueError(f"nominal_dt_s must be > 0, got {nominal_dt_s!r}")
         self.nominal_dt_s = float(nominal_dt_s)
-        self.window_s = float(window_s)
-        self.max_slew = float(max_slew)
-        self.acquire_slew = float(acquire_slew)
-        self.fast_ahead_s = float(fast_ahead_s)
-        self.step_s = float(step_s)
-        self.ahead_tol_s = float(ahead_tol_s)
-        self.restart_back_s = float(restart_back_s)
         self.wrap_s = wrap_s
-        self.counters = TimeBaseCounters()
-        self._offset: float | None = None    # applied host-minus-device offset (s)
-        self._target = 0.0                    # offset the applied one slews towards
-        self._win_min = math.inf              # smallest host-minus-device in this window
-        self._win_start = 0.0                 # device time the window began
-        self._anchor_dev = 0.0                # device time of the last pairing on one sample
-        self._last_dev: float | None = None   # last accepted device time (unwrapped)
-        self._wrap_base = 0.0                 # added to the raw device time to unwrap it
-        self._last_t: float | None = None     # last time returned
-        self._last_host = 0.0                 # host arrival (s) of the last accepted sample
-        self._restart_pending = False
+        self.p = np.zeros(N_P)
+        self.p[:] = (nominal_dt_s, window_s, max_slew, acquire_slew, fast_ahead_s, step_s,
+                     ahead_tol_s, restart_back_s, wrap_s or 0.0)
+        self.s = np.zeros(N_S)
+        self.s[S_WIN_MIN] = math.inf
+        self.c = np.zeros(len(COUNTER_NAMES), np.int64)
 
-    # ------------------------------------------------------------------ api
+    @property
+    def counters(self) -> TimeBaseCounters:
+        return TimeBaseCounters(*map(int, self.c))
+
     @property
     def offset_s(self) -> float | None:
         """Current host-minus-device offset (None before the first sample)."""
-        return self._offset
+        return float(self.s[S_OFFSET]) if self.s[S_HAS_OFFSET] else None
 
     def restart(self) -> None:
         """The device clock restarts (replug, reset): re-pair on the next sample."""
-        self._restart_pending = True
+        tb_restart(self.s)
 
     def map(self, device_time_s: float, host_ns: int) -> float | None:
         """Host-axis time (s) of a sample taken at ``device_time_s``, or None (dropped)."""
-        raw = float(device_time_s)
-        if not math.isfinite(raw):
-            self.counters.bad += 1
-            return None
-        host_s = host_ns * 1e-9
-        if self._offset is None or self._restart_pending:
-            return self._anchor(raw, host_s, restart=self._offset is not None)
+        t = tb_map(self.p, self.s, self.c, float(device_time_s), int(host_ns))
+        return None if math.isnan(t) else t
 
-        dev = self._unwrap(raw)
-        d_dev = dev - self._last_dev
-        if d_dev <= 0.0:
-            if d_dev < -self.restart_back_s:  # the clock restarted and nobody told us
-                return self._anchor(raw, host_s, restart=True)
-            self.counters.backwards += 1
-            return None
 
-        if d_dev > host_s - self._last_host + self.ahead_tol_s:
-            # the device clock advanced well more than the host's in one step: it
-            # jumped forward (or restarted past the old time). Re-pair on this sample.
-            self.counters.jumps += 1
-            return self._anchor(raw, host_s, restart=False)
+@njit(cache=True, nogil=True)
+def tb_restart(s) -> None:
+    s[S_RESTART_PENDING] = 1.0
 
-        o = host_s - dev
-        self._track(dev, o)
-        # come down fast in the first window after a pairing on one sample, and
-        # whenever t would run ahead of an arrival (proof the pairing is late: transport
-        # only ever delays a sample) by more than fast_ahead_s (after a late burst)
-        fast = (dev - self._anchor_dev < self.window_s
-                or self._offset - self._target > self.fast_ahead_s)
-        self._slew(d_dev, self.acquire_slew if fast else self.max_slew)
-        return self._emit(dev, d_dev, host_s)
 
-    # ------------------------------------------------------------- internals
-    def _unwrap(self, raw: float) -> float:
-        dev = raw + self._wrap_base
-        if self.wrap_s and self._last_dev is not None and dev < self._last_dev - self.wrap_s / 2:
-            self._wrap_base += self.wrap_s
-            dev += self.wrap_s
-        return dev
+@njit(cache=True, nogil=True)
+def tb_map(p, s, c, raw, host_ns) -> float:
+    """:meth:`TimeBase.map` on the arrays: the host-axis time, NaN when dropped."""
+    if not math.isfinite(raw):
+        c[C_BAD] += 1
+        return math.nan
+    host_s = host_ns * 1e-9
+    if s[S_HAS_OFFSET] == 0.0 or s[S_RESTART_PENDING] != 0.0:
+        return _anchor(p, s, c, raw, host_s, s[S_HAS_OFFSET] != 0.0)
 
-    def _anchor(self, raw: float, host_s: float, restart: bool) -> float:
-        """Pair the clocks on this sample alone (first sample, restart, jump)."""
-        if restart:
-            self.counters.restarts += 1
-        self._restart_pending = False
-        self._wrap_base = 0.0
-        dev = raw
-        offset = host_s - dev
-        if self._last_t is not None and dev + offset <= self._last_t:
-            # cannot happen with a real clock (host time only advances); keep t monotonic anyway
-            offset = self._last_t + self.nominal_dt_s - dev
-            self.counters.clamped += 1
-        self._offset = self._target = offset
-        self._win_min = math.inf
-        self._win_start = dev
-        self._anchor_dev = dev
-        self._last_dev = dev
-        self._last_host = host_s
-        self._last_t = dev + offset
-        self.counters.mapped += 1
-        return self._last_t
+    dev = _unwrap(p, s, raw)
+    d_dev = dev - s[S_LAST_DEV]
+    if d_dev <= 0.0:
+        if d_dev < -p[P_RESTART_BACK]:  # the clock restarted and nobody told us
+            return _anchor(p, s, c, raw, host_s, True)
+        c[C_BACKWARDS] += 1
+        return math.nan
 
-    def _track(self, dev: float, o: float) -> None:
-        """Window minimum of host-minus-device; re-pair at each window's end."""
-        if o < self._win_min:
-            self._win_min = o
-        if o < self._target:  # a sample proves the offset is at most o: aim there now
-            self._target = o
-        if dev - self._win_start >= self.window_s:
-            self._target = self._win_min
-            if self._target - self._offset > self.step_s:
-                # a whole window arrived late: the pairing is stale (host stall,
-                # clock drift over a long time); step forward, keeping t monotonic
-                self._offset = self._target
-                self.counters.steps += 1
-            self._win_min = math.inf
-            self._win_start = dev
+    if d_dev > host_s - s[S_LAST_HOST] + p[P_AHEAD_TOL]:
+        # the device clock advanced well more than the host's in one step: it
+        # jumped forward (or restarted past the old time). Re-pair on this sample.
+        c[C_JUMPS] += 1
+        return _anchor(p, s, c, raw, host_s, False)
 
-    def _slew(self, d_dev: float, rate: float) -> None:
-        limit = rate * d_dev
-        delta = self._target - self._offset
-        self._offset += max(-limit, min(limit, delta))
+    o = host_s - dev
+    _track(p, s, c, dev, o)
+    # come down fast in the first window after a pairing on one sample, and
+    # whenever t would run ahead of an arrival (proof the pairing is late: transport
+    # only ever delays a sample) by more than fast_ahead_s (after a late burst)
+    fast = (dev - s[S_ANCHOR_DEV] < p[P_WINDOW]
+            or s[S_OFFSET] - s[S_TARGET] > p[P_FAST_AHEAD])
+    _slew(s, d_dev, p[P_ACQUIRE_SLEW] if fast else p[P_MAX_SLEW])
+    return _emit(p, s, c, dev, d_dev, host_s)
 
-    def _emit(self, dev: float, d_dev: float, host_s: float) -> float:
-        t = dev + self._offset
-        if t <= self._last_t:  # impossible with slew < 1; guard against float edge cases
-            t = self._last_t + d_dev * (1.0 - max(self.max_slew, self.acquire_slew))
-            self._offset = t - dev
-            self.counters.clamped += 1
-        self._last_dev = dev
-        self._last_host = host_s
-        self._last_t = t
-        self.counters.mapped += 1
-        return t
+
+@njit(cache=True, nogil=True)
+def _unwrap(p, s, raw):
+    dev = raw + s[S_WRAP_BASE]
+    wrap = p[P_WRAP]
+    if wrap != 0.0 and s[S_HAS_LAST_DEV] != 0.0 and dev < s[S_LAST_DEV] - wrap / 2:
+        s[S_WRAP_BASE] += wrap
+        dev += wrap
+    return dev
+
+
+@njit(cache=True, nogil=True)
+def _anchor(p, s, c, raw, host_s, restart):
+    """Pair the clocks on this sample alone (first sample, restart, jump)."""
+    if restart:
+        c[C_RESTARTS] += 1
+    s[S_RESTART_PENDING] = 0.0
+    s[S_WRAP_BASE] = 0.0
+    dev = raw
+    offset = host_s - dev
+    if s[S_HAS_LAST_T] != 0.0 and dev + offset <= s[S_LAST_T]:
+        # cannot happen with a real clock (host time only advances); keep t monotonic anyway
+        offset = s[S_LAST_T] + p[P_DT] - dev
+        c[C_CLAMPED] += 1
+    s[S_OFFSET] = s[S_TARGET] = offset
+    s[S_HAS_OFFSET] = 1.0
+    s[S_WIN_MIN] = math.inf
+    s[S_WIN_START] = dev
+    s[S_ANCHOR_DEV] = dev
+    s[S_LAST_DEV] = dev
+    s[S_HAS_LAST_DEV] = 1.0
+    s[S_LAST_HOST] = host_s
+    s[S_LAST_T] = dev + offset
+    s[S_HAS_LAST_T] = 1.0
+    c[C_MAPPED] += 1
+    return s[S_LAST_T]
+
+
+@njit(cache=True, nogil=True)
+def _track(p, s, c, dev, o):
+    """Window minimum of host-minus-device; re-pair at each window's end."""
+    if o < s[S_WIN_MIN]:
+        s[S_WIN_MIN] = o
+    if o < s[S_TARGET]:  # a sample proves the offset is at most o: aim there now
+        s[S_TARGET] = o
+    if dev - s[S_WIN_START] >= p[P_WINDOW]:
+        s[S_TARGET] = s[S_WIN_MIN]
+        if s[S_TARGET] - s[S_OFFSET] > p[P_STEP]:
+            # a whole window arrived late: the pairing is stale (host stall,
+            # clock drift over a long time); step forward, keeping t monotonic
+            s[S_OFFSET] = s[S_TARGET]
+            c[C_STEPS] += 1
+        s[S_WIN_MIN] = math.inf
+        s[S_WIN_START] = dev
+
+
+@njit(cache=True, nogil=True)
+def _slew(s, d_dev, rate):
+    limit = rate * d_dev
+    delta = s[S_TARGET] - s[S_OFFSET]
+    s[S_OFFSET] += max(-limit, min(limit, delta))
+
+
+@njit(cache=True, nogil=True)
+def _emit(p, s, c, dev, d_dev, host_s):
+    t = dev + s[S_OFFSET]
+    if t <= s[S_LAST_T]:  # impossible with slew < 1; guard against float edge cases
+        t = s[S_LAST_T] + d_dev * (1.0 - max(p[P_MAX_SLEW], p[P_ACQUIRE_SLEW]))
+        s[S_OFFSET] = t - dev
+        c[C_CLAMPED] += 1
+    s[S_LAST_DEV] = dev
+    s[S_LAST_HOST] = host_s
+    s[S_LAST_T] = t
+    c[C_MAPPED] += 1
+    return t
