@@ -125,7 +125,7 @@ def _service(d, sock, rings, metas, ctrs, cals, pfs, pis, offps, sfs, sis, wvs, 
     _send(sock, topics[t + 2], hdrs[t + 2], mot, first, ns0, ns1, pub, ts)
     lasts[t], lasts[t + 1], lasts[t + 2] = raw, ori, mot
     if pub[P_FIRST_NS] == 0:
-        pub[P_FIRST_NS] = ns1
+        pub[P_FIRST_NS] = max(ns1, 1)
         why |= R_FIRST
     if segs.shape[0]:
         buf = segbufs[d]
@@ -258,13 +258,16 @@ class Consumer:
         self.zvbs = _typed(c._zvb for c in cores)
 
     def run(self, until_ns: int, sub_every_ns: int, batch_ns: int = 0) -> int:
-        """:func:`run` until ``until_ns``; the wake's alert flag is cleared first."""
+        """:func:`run` until ``until_ns``. The wake's alert flag is cleared when it returns,
+        before the caller looks at what is pending: an alert raised after that look is
+        still set at the next call, which then returns at once."""
+        why = run(self.wake.fd, self.wake.flags, self.sock, until_ns, sub_every_ns, batch_ns,
+                  self.rings, self.metas, self.ctrs, self.cals, self.pfs, self.pis, self.offps,
+                  self.sfs, self.sis, self.wvs, self.wss, self.zvbs, self.counters, self.segbufs,
+                  self.hraws, self.hmetas, self.hstates, self.topics, self.hdrs, self.lasts,
+                  self.pub)
         self.wake.flags[0] = 0
-        return run(self.wake.fd, self.wake.flags, self.sock, until_ns, sub_every_ns, batch_ns,
-                   self.rings, self.metas, self.ctrs, self.cals, self.pfs, self.pis, self.offps,
-                   self.sfs, self.sis, self.wvs, self.wss, self.zvbs, self.counters, self.segbufs,
-                   self.hraws, self.hmetas, self.hstates, self.topics, self.hdrs, self.lasts,
-                   self.pub)
+        return why
 
     # ------------------------------------------------------------ for Python
     sent = property(lambda self: int(self.pub[P_SENT]))       # messages sent

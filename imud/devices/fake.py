@@ -15,6 +15,11 @@ Time column: with ``clock: device`` (default in fast mode) ``t`` is the
 fake's own clock (the trajectory's time, continuing across loops); with
 ``clock: host`` (default in real time) it is mapped onto host monotonic
 seconds by imud.devices.timebase, the rule every real driver follows.
+
+The samples themselves are played by :func:`play`, jitted and without the
+GIL (a Python thread wake per sample cost more than the daemon's whole
+work for it); the driver thread's Python handles faults, status and
+reconnection between its runs.
 """
 
 from __future__ import annotations
@@ -23,16 +28,79 @@ import threading
 import time
 
 import numpy as np
+from numba import njit
 
 from imud import __version__ as IMUD_VERSION
 from imud.core.layout import IN_ACC, IN_GYR, IN_MAG, IN_T
 from imud.devices.base import DISCONNECTED, STOPPED, STREAMING, Device, DeviceInfo
 from imud.devices.sensor_model import THESIS_IMU1_OFFSET_PARAMS, SensorErrors, sensor_samples
 from imud.core.quat_array import quat_from_euler
+from imud.devices.timebase import TimeBase, tb_map
 from imud.devices.trajectories import make_trajectory
 from imud.errors import ConfigError
+from imud.native import fence, now_ns, sleep_until_ns
+from imud.ring import HEAD, TAIL, ring_push
 
 BACKOFF_START_S = 0.05
+
+# play(): flags (set from other threads) and state (the driver thread's, kept across runs)
+F_STOP, F_REQUEST = 0, 1
+_SENSORS_FROM, _SENSORS_TO = IN_ACC.start, IN_MAG.stop   # acc, gyr, mag columns
+assert IN_GYR.start == IN_ACC.stop and IN_MAG.start == IN_GYR.stop
+K, SEQ, NAN_LEFT, BURST_LEFT, PUSHED, DROPPED = range(6)
+N_STATE = 6
+
+
+@njit(cache=True, nogil=True)
+def play(samples, until_k, start_ns, dt_ns, jump, realtime, wait_when_full, host_clock,
+         tb_p, tb_s, tb_c, rows, meta, ctr, wake_fd, flags, st):
+    """Push samples ``st[K]`` .. ``until_k - 1`` of the looped ``samples`` into the ring.
+
+    Real time: sample k falls due at ``start_ns + k dt_ns`` (a backlog goes out at
+    once); fast: as fast as the ring takes them (``wait_when_full``: wait for space
+    unless a stall's backlog is being delivered). Device time continues across
+    loops, plus ``jump``; NaN in acc, gyr and mag while ``st[NAN_LEFT]``; host clock:
+    t mapped by imud.devices.timebase (a sample it drops is counted, not pushed).
+    Returns at ``until_k``, at a stop or a request flag.
+    """
+    n = samples.shape[0]
+    loop_period = n * dt_ns * 1e-9
+    row = np.empty(samples.shape[1])
+    ts = np.zeros(2, np.int64)
+    scratch = np.zeros(1, np.int64)
+    no_extra = np.empty(0)
+    cap = rows.shape[0]
+    while st[K] < until_k:
+        fence()   # see the other threads' flags
+        if flags[F_STOP] != 0 or flags[F_REQUEST] != 0:
+            return
+        k = st[K]
+        if realtime:
+            sleep_until_ns(start_ns + int(k * dt_ns), ts)
+        elif wait_when_full and st[BURST_LEFT] == 0:
+            while ctr[HEAD] - ctr[TAIL] >= cap and flags[F_STOP] == 0:
+                sleep_until_ns(now_ns(ts) + 500_000, ts)
+                fence()
+        row[:] = samples[k % n]
+        t_dev = row[IN_T] + (k // n) * loop_period + jump
+        if st[NAN_LEFT] > 0:
+            row[_SENSORS_FROM:_SENSORS_TO] = np.nan
+            st[NAN_LEFT] -= 1
+        host_ns = now_ns(ts)
+        st[K] = k + 1
+        if host_clock:
+            t = tb_map(tb_p, tb_s, tb_c, t_dev, host_ns)
+            if np.isnan(t):
+                st[DROPPED] += 1
+                continue
+            row[IN_T] = t
+        else:
+            row[IN_T] = t_dev
+        ring_push(rows, meta, ctr, row, no_extra, False, host_ns, st[SEQ], wake_fd, scratch)
+        st[SEQ] += 1
+        st[PUSHED] += 1
+        if st[BURST_LEFT] > 0:
+            st[BURST_LEFT] -= 1
 
 
 def errors_from_config(cfg) -> SensorErrors:
@@ -62,12 +130,13 @@ class FakeDevice(Device):
         self.trajectory = make_trajectory(cfg.trajectory, cfg.rate_hz, cfg.rest_before,
                                           cfg.rest_after, mount=quat_from_euler(*cfg.mount_rpy),
                                           rest_between=cfg.rest_after)
-        self.samples = sensor_samples(self.trajectory, self.errors, cfg.seed)
+        self.samples = np.ascontiguousarray(sensor_samples(self.trajectory, self.errors, cfg.seed))
         clock = getattr(cfg, "clock", "auto")
         self.host_clock = clock == "host" or (clock == "auto" and cfg.realtime)
         self.finished = threading.Event()   # set when a play-once run has pushed everything
-        self.pushed = 0                      # samples handed to the ring (incl. overrun ones)
         self.lost_unplugged = 0              # samples the "world" produced while unplugged
+        self._flags = np.zeros(2, np.int64)  # F_STOP, F_REQUEST: read by play()
+        self._st = np.zeros(N_STATE, np.int64)
         self._lock = threading.Lock()
         self._pending: dict[str, float] = {}
         self._opened = False
@@ -75,6 +144,7 @@ class FakeDevice(Device):
     # -------------------------------------------------------------- interface
     def open(self) -> None:
         self._opened = True
+        self._play(0, 0, 0.0, TimeBase(1.0))   # compile now: a compile holds the GIL for seconds
 
     def info(self) -> DeviceInfo:
         return DeviceInfo(name=self.name, kind="fake", model="imud fake IMU",
@@ -83,6 +153,19 @@ class FakeDevice(Device):
 
     def close(self) -> None:
         self._opened = False
+
+    @property
+    def pushed(self) -> int:
+        """Samples handed to the ring (incl. overrun ones)."""
+        return int(self._st[PUSHED])
+
+    def start(self) -> None:
+        self._flags[F_STOP] = 0
+        super().start()
+
+    def stop(self, timeout: float = 1.0) -> None:
+        self._flags[F_STOP] = 1
+        super().stop(timeout)
 
     # -------------------------------------------------------------- faults
     def inject_nan_burst(self, n: int = 25) -> None:
@@ -104,12 +187,14 @@ class FakeDevice(Device):
     def _request(self, kind: str, value: float) -> None:
         with self._lock:
             self._pending[kind] = self._pending.get(kind, 0) + value
+            self._flags[F_REQUEST] = 1
 
     def _take_requests(self) -> dict[str, float]:
         if not self._pending:
             return {}
         with self._lock:
             taken, self._pending = self._pending, {}
+            self._flags[F_REQUEST] = 0
         return taken
 
     def _schedule(self) -> list:
@@ -131,34 +216,29 @@ class FakeDevice(Device):
     # -------------------------------------------------------------- driver thread
     def _stream(self) -> None:
         cfg = self.cfg
-        samples, n = self.samples, len(self.samples)
+        n = len(self.samples)
         dt = 1.0 / cfg.rate_hz
-        loop_period = n * dt              # device time advances by this per loop
-        timebase = None
-        if self.host_clock:
-            from imud.devices.timebase import TimeBase
-            timebase = TimeBase(dt)
-        row = np.empty(samples.shape[1])
-        k = 0                             # samples the device has produced since start
+        tb = TimeBase(dt)                 # used with the host clock only
+        st = self._st
+        st[K] = 0                         # samples the device has produced since start
+        st[SEQ] = self.ring.next_seq
         jump = 0.0                        # accumulated device clock jumps
-        nan_left = 0
-        burst_left = 0                    # backlog samples delivered without waiting for space
-        schedule = self._schedule()      # usually empty: nothing to check per sample
-        start = time.monotonic()
+        schedule = self._schedule()      # usually empty
+        start_ns = time.monotonic_ns()
         self.set_status(STREAMING)
         while not self._stop.is_set():
-            if not cfg.loop and k >= n:
+            if not cfg.loop and st[K] >= n:
                 self.set_status(STOPPED, "trajectory finished")
                 self.finished.set()
                 return
             if schedule:
-                self._scheduled(k * dt, schedule)
+                self._scheduled(st[K] * dt, schedule)
             req = self._take_requests()
             if req:
-                nan_left += int(req.get("nan", 0))
+                st[NAN_LEFT] += int(req.get("nan", 0))
                 jump += req.get("jump", 0.0)
                 if req.get("stall", 0) > 0:
-                    burst_left += int(round(req["stall"] * cfg.rate_hz))
+                    st[BURST_LEFT] += int(round(req["stall"] * cfg.rate_hz))
                     if cfg.realtime:
                         self._stop.wait(req["stall"])   # samples fall due meanwhile: pushed as a burst
                     if self._stop.is_set():
@@ -168,42 +248,25 @@ class FakeDevice(Device):
                     if skipped is None:
                         return
                     if cfg.realtime:
-                        skipped = int((time.monotonic() - start) / dt) - k
+                        skipped = int((time.monotonic_ns() - start_ns) * 1e-9 / dt) - st[K]
                     skipped = max(skipped, 0)
                     self.lost_unplugged += skipped
-                    k += skipped
-                    if timebase is not None:
-                        timebase.restart()
-                    if not cfg.loop and k >= n:
-                        continue
-            if cfg.realtime:
-                wait = start + k * dt - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-            elif cfg.wait_when_full and burst_left == 0:
-                while len(self.ring) >= self.ring.capacity and not self._stop.is_set():
-                    time.sleep(0.0005)
-
-            i = k % n
-            row[:] = samples[i]
-            t_dev = row[IN_T] + (k // n) * loop_period + jump
-            if nan_left > 0:
-                row[IN_ACC] = row[IN_GYR] = row[IN_MAG] = np.nan
-                nan_left -= 1
-            host_ns = time.monotonic_ns()
-            if timebase is not None:
-                t = timebase.map(t_dev, host_ns)
-                if t is None:
-                    self.status.dropped += 1
-                    k += 1
+                    st[K] += skipped
+                    tb.restart()
                     continue
-                row[IN_T] = t
-            else:
-                row[IN_T] = t_dev
-            self.ring.push(row, host_ns)
-            self.pushed += 1
-            burst_left = max(burst_left - 1, 0)
-            k += 1
+            until = n if not cfg.loop else 1 << 62
+            if schedule:   # stop at the next scheduled fault
+                until = min(until, min(int(np.ceil(at / dt)) for at, _, _ in schedule))
+            dropped = int(st[DROPPED])
+            self._play(max(until, st[K] + 1) if schedule else until, start_ns, jump, tb)
+            self.ring.next_seq = int(st[SEQ])
+            self.status.dropped += int(st[DROPPED]) - dropped
+
+    def _play(self, until_k: int, start_ns: int, jump: float, tb: TimeBase) -> None:
+        cfg, ring = self.cfg, self.ring
+        play(self.samples, until_k, start_ns, 1e9 / cfg.rate_hz, jump, cfg.realtime,
+             cfg.wait_when_full, self.host_clock, tb.p, tb.s, tb.c, ring._rows, ring._meta,
+             ring.ctr, ring._wake_fd, self._flags, self._st)
 
     def _unplugged(self, seconds: float) -> int | None:
         """Stay unplugged for ``seconds``, retrying to open with exponential backoff.

@@ -350,12 +350,9 @@ def test_pending_subscription_is_reported(rig):
         sub.close()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Consumer.run clears wake.flags[0] before calling the jitted run, so an alert raised "
-    "after the previous run returned (e.g. a control request that arrives after the "
-    "daemon's serve_pending) is swallowed: its eventfd wakes the loop, the flag is 0, and "
-    "run waits for its deadline (up to daemon.MAX_WAIT) instead of returning R_ALERT"))
 def test_an_alert_raised_before_run_is_not_lost(rig):
+    # the flag is cleared when run returns, not when it starts: an alert between two runs
+    # (a control request after the daemon's serve_pending) makes the next one return at once
     rig.wake.alert()                      # e.g. the control thread, while Python works
     start = time.monotonic()
     why = rig.consumer.run(time.monotonic_ns() + 300_000_000, SUB_EVERY)
