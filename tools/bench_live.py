@@ -9,9 +9,10 @@ Prints, for fake devices at 250 Hz and 100 Hz together (real time):
 - CPU of the daemon process in % of one core (utime+stime from
   /proc/<pid>/stat over the measuring window), by thread, and its resident
   memory; beside it the CPU of a "wake floor" process in the same window (one
-  thread per device rate sleeping to its next sample and waking an idle
-  consumer thread: what the thread hand-offs alone cost on this machine) and
-  the ratio daemon / floor, steadier than either on a shared machine;
+  Python thread per device rate sleeping to its next sample and waking an
+  idle Python consumer thread: what those hand-offs cost in Python on this
+  machine now) and the ratio daemon / floor, steadier than either on a
+  shared machine;
 - time from process start to the first published sample received, with a
   cold numba cache (a fresh NUMBA_CACHE_DIR) and then warm (same dir);
 - loss: sequence gaps seen by the subscriber, ring overruns and sequence gaps
@@ -73,11 +74,12 @@ def thread_cpu(pid: int) -> dict[str, float]:
     return out
 
 
-# The reference process measured in the same window as the daemon: the least any
-# design with one thread per device and one consumer thread costs, i.e. a driver
-# thread per rate sleeping to its next sample and waking a consumer that does
-# nothing. The machine is shared: the daemon's CPU over this one's is steadier
-# than either alone.
+# The reference process measured in the same window as the daemon: a Python
+# driver thread per rate sleeping to its next sample and waking a consumer
+# thread that does nothing, i.e. what those thread hand-offs cost in Python on
+# this machine right now. The daemon's own hot path is jitted and holds no GIL,
+# so it can come in below this; the ratio daemon / floor still moves less with
+# the machine's load than either alone.
 WAKE_FLOOR = """
 import sys, threading, time
 import numpy, zmq
@@ -240,8 +242,8 @@ def report(title: str, r: dict, targets: bool) -> bool:
         print(f"latency {what} p50 {p50:.3f} ms  p99 {p99:.3f} ms  max {mx:.3f} ms  ({n} messages)")
     print(f"daemon CPU {r['cpu_pct']:.2f} % of one core, RSS {r['rss_mib']:.1f} MiB, "
           f"SIGTERM to exit {r['stop_s']:.3f} s")
-    print(f"  wake floor in the same window (a thread per device rate sleeping and waking an "
-          f"idle consumer): {r['ref_cpu_pct']:.2f} %; daemon / floor = "
+    print(f"  wake floor in the same window (a Python thread per device rate sleeping and waking "
+          f"an idle Python consumer): {r['ref_cpu_pct']:.2f} %; daemon / floor = "
           f"{r['cpu_pct'] / r['ref_cpu_pct']:.2f}" if r["ref_cpu_pct"] > 0 else "")
     print("  by thread: " + ", ".join(f"{k} {v:.2f} %" for k, v in
                                       sorted(r["threads"].items(), key=lambda kv: -kv[1]) if v >= 0.05)
