@@ -56,7 +56,7 @@ ORI_IDX = np.array([L.OUT[c] for c in wire.COLUMNS[wire.ORIENTATION][1:]], np.in
 MOTION_IDX = np.array([L.OUT[c] for c in wire.COLUMNS[wire.MOTION][1:]], np.int64)
 O_STATE = L.OUT["state"]
 SEG_CAP = 64
-HISTORY_ROWS = 8192
+HISTORY_ROWS = 65536   # rows kept for Python: 6.5 s at 10 kHz before anything is lost
 
 
 @njit(cache=True, nogil=True)

@@ -33,8 +33,8 @@ import numpy as np
 
 from imud import __version__, wire
 from imud.config import Config
-from imud.consumer import (C_BLOCKS, C_HIST_N, C_NSEG, C_SAMPLES, C_SEQ_GAPS, R_FIRST, Consumer,
-                           new_counters)
+from imud.consumer import (C_BLOCKS, C_HIST_LOST, C_HIST_N, C_NSEG, C_SAMPLES, C_SEG_LOST,
+                           C_SEQ_GAPS, R_FIRST, Consumer, new_counters)
 from imud.core import layout
 from imud.errors import ConfigError, ImudError
 from imud.ring import Block, Wake
@@ -153,7 +153,7 @@ class DeviceRunner:
         self.capture: BiasCapture | None = None
         self.last_capture: dict | None = None
         self.segments = 0
-        self.seen = (0, 0)         # ring overruns and seq gaps the last status reported
+        self.seen = (0, 0, 0, 0)   # overruns, seq gaps, lost segments, lost history: last looked at
         self.status_dirty = True
         self.last_status = 0.0
         self.rate_mark = (time.monotonic(), 0)
@@ -181,7 +181,8 @@ class DeviceRunner:
             "samples": self.samples, "blocks": self.blocks, "seq_gaps": self.seq_gaps,
             "overruns": ring.overruns, "ring_fill": len(ring), "ring_capacity": ring.capacity,
             "rate_hz": round(self.rate_hz, 2), "nominal_rate_hz": self.info.rate_hz,
-            "segments": self.segments,
+            "segments": self.segments, "segments_lost": int(self.counters[C_SEG_LOST]),
+            "history_lost": int(self.counters[C_HIST_LOST]),
             "core": _plain(getattr(self.core, "counters", None)),
             "snapshot": _plain(self.core.snapshot()) if hasattr(self.core, "snapshot") else None,
             "gyro_bias": self.bias.tolist(),
@@ -373,8 +374,9 @@ class Daemon:
         while True:
             final = self._devices_stopped.is_set()  # last pass: their final status is queued
             until = min(now + MAX_WAIT, next_hb, next_status, next_wd if wd_period else next_hb)
-            if any(r.status_dirty for r in self.runners):
-                until = min(until, max(r.last_status for r in self.runners) + STATUS_MIN_GAP)
+            dirty = [r.last_status for r in self.runners if r.status_dirty]
+            if dirty:
+                until = min(until, min(dirty) + STATUS_MIN_GAP)
             why = self.consumer.run(0 if final else int(until * 1e9), sub_every_ns, batch_ns)
             if why & R_FIRST and not self.first_publish_ns:
                 self.first_publish_ns = time.monotonic_ns()
@@ -410,9 +412,13 @@ class Daemon:
     def _after_run(self, r: DeviceRunner) -> None:
         """What the jitted loop left for Python: counters seen, segments, the history."""
         c, cnt = self.consumer, r.counters
-        overruns, gaps = r.dev.ring.overruns, int(cnt[C_SEQ_GAPS])
-        if (overruns, gaps) != r.seen:
-            r.seen = (overruns, gaps)
+        seen = (r.dev.ring.overruns, int(cnt[C_SEQ_GAPS]), int(cnt[C_SEG_LOST]),
+                int(cnt[C_HIST_LOST]))
+        if seen != r.seen:
+            if seen[2:] != r.seen[2:]:   # Python fell so far behind that the loop's buffers filled
+                log.warning("device %s: %d segment report(s) and %d recorded/captured sample(s) "
+                            "lost so far: the consumer's Python part was held up", r.name, *seen[2:])
+            r.seen = seen
             r.status_dirty = True
         if cnt[C_NSEG]:
             for row in c.take_segments(r.index):
