@@ -198,11 +198,24 @@ def new_counters() -> np.ndarray:
     return c
 
 
-def _typed(arrays) -> List:
+@njit(cache=True)
+def _list_of(arrays):
     out = List()
     for a in arrays:
         out.append(a)
     return out
+
+
+@njit(cache=True)
+def _item(arrays, i):
+    return arrays[i]
+
+
+def _typed(arrays) -> List:
+    """A numba typed list of ``arrays`` (all of one type), built in compiled code: numba
+    compiles the typed list's Python-side methods anew in every process, about 0.4 s
+    per item type, where this is cached."""
+    return _list_of(tuple(arrays))
 
 
 class Consumer:
@@ -296,13 +309,14 @@ class Consumer:
         for i, topic in enumerate(self.topic_names):
             h = self.py["hdrs"][i]
             if h[1] >= 0:
-                yield topic, h.tobytes(), self.lasts[i].tobytes()
+                yield topic, h.tobytes(), _item(self.lasts, i).tobytes()
 
 
-def warm() -> None:
+def warm(n_devices: int = 1) -> None:
     """Compile (or load from numba's cache) the producer's and the consumer's jitted code
-    now, on a throw-away device: compiling holds the GIL for seconds, which a running
-    driver must not wait through."""
+    now, on throw-away devices (as many as the daemon will have: the typed lists are
+    built from tuples, one specialisation per length): compiling holds the GIL for
+    seconds, which a running driver must not wait through."""
     from imud.config import CoreConfig
     from imud.core.pipeline import Core
     from imud.devices.timebase import TimeBase
@@ -311,9 +325,12 @@ def warm() -> None:
     TimeBase(0.01).map(0.0, 0)
     wake = Wake()
     try:
-        ring = Ring(2, wake=wake)
-        ring.push(np.zeros(L.N_IN), 0)
-        c = Consumer(["warm"], [ring], [Core(CoreConfig(), 100.0)], [new_counters()], wake, 0)
+        rings = [Ring(2, wake=wake) for _ in range(n_devices)]
+        for ring in rings:
+            ring.push(np.zeros(L.N_IN), 0)
+        c = Consumer([f"warm{i}" for i in range(n_devices)], rings,
+                     [Core(CoreConfig(), 100.0) for _ in rings],
+                     [new_counters() for _ in rings], wake, 0)
         c.run(0, 0)
         list(c.last_values())
     finally:

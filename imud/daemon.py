@@ -242,7 +242,7 @@ class Daemon:
         from imud.devices import make_device
         from imud.pipeline import make_core
 
-        warm()   # before any driver runs
+        warm(len(self.cfg.devices))   # before any driver runs
         for i, dc in enumerate(self.cfg.devices):
             try:
                 dev = make_device(dc, self._on_status)
