@@ -52,6 +52,9 @@ N_C = 10
 P_SENT, P_ERRORS, P_FIRST_NS = 0, 1, 2
 
 KINDS = (wire.RAW, wire.ORIENTATION, wire.MOTION)
+# _send writes the header as 7 little-endian int64 words: magic+version+kind+flags,
+# topic_seq, first_seq, n_rows | n_cols << 32, host_ns_first, host_ns_last, pub_ns
+assert wire.HEADER.format == "<4sHBBQqIIqqq", "wire.HEADER changed: update _send"
 ORI_IDX = np.array([L.OUT[c] for c in wire.COLUMNS[wire.ORIENTATION][1:]], np.int64)
 MOTION_IDX = np.array([L.OUT[c] for c in wire.COLUMNS[wire.MOTION][1:]], np.int64)
 O_STATE = L.OUT["state"]
@@ -303,6 +306,11 @@ class Consumer:
         out = py["hraws"][d][:h].copy(), py["hmetas"][d][:h].copy(), py["hstates"][d][:h].copy()
         cnt[C_HIST_N] = 0
         return out
+
+    @property
+    def topics_sent(self) -> int:
+        """Topics that have had a message from here."""
+        return sum(1 for h in self.py["hdrs"] if h[1] >= 0)
 
     def last_values(self):
         """(topic, header, payload) of the last message of each topic sent from here."""

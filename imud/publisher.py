@@ -121,7 +121,7 @@ class Publisher:
         if self.native is not None:
             sent += self.native.sent
             errors += self.native.errors
-            topics += sum(1 for _ in self.native.last_values())
+            topics += self.native.topics_sent
         return {"endpoint": self.endpoint, "sent": sent, "errors": errors,
                 "subscriptions": self.subscriptions, "last_value_sends": self.last_value_sends,
                 "topics": topics}

@@ -255,10 +255,10 @@ class FakeDevice(Device):
                     tb.restart()
                     continue
             until = n if not cfg.loop else 1 << 62
-            if schedule:   # stop at the next scheduled fault
-                until = min(until, min(int(np.ceil(at / dt)) for at, _, _ in schedule))
+            for at, _, _ in schedule:   # stop at the next scheduled fault, a sample on at least
+                until = min(until, max(int(np.ceil(at / dt)), st[K] + 1))
             dropped = int(st[DROPPED])
-            self._play(max(until, st[K] + 1) if schedule else until, start_ns, jump, tb)
+            self._play(until, start_ns, jump, tb)
             self.ring.next_seq = int(st[SEQ])
             self.status.dropped += int(st[DROPPED]) - dropped
 

@@ -114,8 +114,6 @@ class TimeBase:
                  wrap_s: float | None = None):
         if not (nominal_dt_s > 0 and math.isfinite(nominal_dt_s)):
             raise ValueError(f"nominal_dt_s must be > 0, got {nominal_dt_s!r}")
-        self.nominal_dt_s = float(nominal_dt_s)
-        self.wrap_s = wrap_s
         self.p = np.zeros(N_P)
         self.p[:] = (nominal_dt_s, window_s, max_slew, acquire_slew, fast_ahead_s, step_s,
                      ahead_tol_s, restart_back_s, wrap_s or 0.0)
