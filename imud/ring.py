@@ -177,6 +177,7 @@ class Ring:
         self.next_seq = 0    # producer's next sequence number
         self._scratch = np.zeros(1, np.int64)
         self.wake = wake     # the consumer's Wake, signalled after each publish
+        ring_take(self._rows, self._meta, self.ctr, 0)   # compiled here, not at the first take
 
     @property
     def wake(self) -> Wake | None:
