@@ -36,7 +36,9 @@ def test_stalled_subscriber_is_dropped_to_and_a_reader_loses_nothing(ctx):
     for i in range(6000):                  # 8.6 MB, far beyond any socket buffer
         rows[:, 0] = np.arange(16 * i, 16 * i + 16)
         pub.rows("imu0", wire.RAW, rows, 16 * i, 1, 2)   # returns at once, never blocks
-        while reader.recv(0) is not None:
+        # The reader keeps up: it takes each message before the next is sent. Draining
+        # without waiting let a loaded CI host fall 1000 messages behind and drop.
+        if reader.recv(5000) is not None:
             got += 1
     while reader.recv(200) is not None:
         got += 1
