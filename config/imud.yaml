@@ -26,3 +26,5 @@ daemon:
   ctl_endpoint: tcp://127.0.0.1:5556   # control: loopback only unless CURVE keys are configured
   record_path: ""          # record every raw sample from start (under systemd: below /var/lib/imud)
   log_level: info
+  cpu: -1                  # all threads on the last CPU: each hand-off wakes a thread on the
+                           # running core (null: let the scheduler spread them)

@@ -371,6 +371,11 @@ class DaemonConfig:
                                   "0 handles each sample as it comes (lowest latency); e.g. "
                                   "0.01 batches ~10 ms of samples per pass (less CPU, more "
                                   "latency)", "s", lo=0.0, hi=1.0)
+    cpu: int | None = setting(-1, "CPU all of the daemon's threads run on: a CPU number, -1 for "
+                              "the last one it may use, null to let the scheduler move them. "
+                              "On one CPU each hand-off (driver, consumer, ZeroMQ I/O) wakes a "
+                              "thread on the running core; across cores a wake can wait for "
+                              "the other core to be scheduled (ms on a VM)", lo=-1)
 
 
 # --------------------------------------------------------------------------

@@ -66,6 +66,34 @@ def name_os_thread(name: str) -> None:
         pass
 
 
+def pin_to_cpu(cpu: int | None, where: str = "daemon.cpu") -> int | None:
+    """Run every thread of this process, and those it starts later, on one CPU.
+
+    ``cpu`` -1 is the last CPU the process may use (systemd's CPUAffinity=,
+    taskset); None leaves the placement to the scheduler. Returns the CPU.
+    """
+    if cpu is None or not hasattr(os, "sched_setaffinity"):
+        return None
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu == -1:
+        cpu = allowed[-1]
+    elif cpu not in allowed:
+        raise ConfigError(f"{where}: CPU {cpu} is not one this process may use "
+                          f"({', '.join(map(str, allowed))})")
+    try:
+        os.sched_setaffinity(0, {cpu})
+    except OSError as exc:   # e.g. a seccomp filter without sched_setaffinity: run anyway
+        log.warning("%s: cannot move to CPU %d (%s); the scheduler places the threads",
+                    where, cpu, exc.strerror)
+        return None
+    for tid in os.listdir("/proc/self/task"):   # threads inherit the mask of their creator
+        try:
+            os.sched_setaffinity(int(tid), {cpu})
+        except OSError:                          # gone meanwhile
+            pass
+    return cpu
+
+
 def _plain(obj):
     """Counters of the core as JSON-able data, whatever container they come in."""
     if obj is None:

@@ -20,8 +20,19 @@ Prints, for fake devices at 250 Hz and 100 Hz together (real time):
 
 then a stress run with two devices at --stress-rate samples/s each.
 
+The daemon puts all its threads on one CPU (daemon.cpu, default the last
+one). The subscriber joins that CPU while it measures: a thread woken on a
+core that is already running runs at once, while a wake across cores waits
+until the other core runs, which on this VM is the ms tail (a jitted eventfd
+hand-off between two threads: p99 ~1 ms across cores, ~0.06 ms on one).
+--unpinned adds the same run with daemon.cpu null and the subscriber free,
+as the baseline in the same command. In the stress run the subscriber keeps
+to any CPU: it is Python, and at 2 x 5000 samples/s it needs more than the
+daemon leaves of one core (on it, its backlog set the latency: p99 ~30 ms).
+
     python tools/bench_live.py                       # 60 s + 10 s stress
     python tools/bench_live.py --duration 600        # the 10-minute zero-loss run
+    python tools/bench_live.py --unpinned            # also without daemon.cpu
 
 Targets (issue 3): p99 < 2 ms, CPU < 5 % of one core, zero loss.
 """
@@ -100,6 +111,18 @@ while True:
 """
 
 
+ALL_CPUS = os.sched_getaffinity(0)
+
+
+def run_on(cpus: set[int]) -> None:
+    """Every thread of this process (the subscriber, its ZeroMQ I/O thread) on ``cpus``."""
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except OSError:
+            pass
+
+
 def rss_mib(pid: int) -> float:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
@@ -108,13 +131,13 @@ def rss_mib(pid: int) -> float:
 
 
 class Daemon:
-    def __init__(self, tmp: Path, devices: list[dict], cache_dir: str, batch_period: float = 0.0):
+    def __init__(self, tmp: Path, devices: list[dict], cache_dir: str, **daemon_keys):
         self.pub = f"tcp://127.0.0.1:{free_port()}"
         self.ctl = f"tcp://127.0.0.1:{free_port()}"
         cfg = tmp / "bench.yaml"
         cfg.write_text(yaml.safe_dump({"devices": devices, "daemon": {
             "pub_endpoint": self.pub, "ctl_endpoint": self.ctl, "log_level": "warning",
-            "batch_period": batch_period}}))
+            **daemon_keys}}))
         env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
         self.err = open(tmp / "daemon.stderr", "ab")
         self.t_start = time.monotonic()
@@ -159,8 +182,9 @@ def pct(a: np.ndarray, q: float) -> float:
 
 
 def measure(tmp: Path, cache_dir: str, devices: list[dict], duration: float, warmup: float = 2.0,
-            batch_period: float = 0.0) -> dict:
-    d = Daemon(tmp, devices, cache_dir, batch_period)
+            join: bool = True, **daemon_keys) -> dict:
+    """One run; ``join``: the subscriber moves to the daemon's CPU if the daemon has one."""
+    d = Daemon(tmp, devices, cache_dir, **daemon_keys)
     ref = subprocess.Popen([sys.executable, "-c", WAKE_FLOOR] + [str(x["rate_hz"]) for x in devices])
     sub = Subscriber(d.pub, topics=tuple(f"imud/{x['name']}/{k}" for x in devices
                                          for k in ("raw", "motion")))
@@ -174,6 +198,10 @@ def measure(tmp: Path, cache_dir: str, devices: list[dict], duration: float, war
             except ImudError:
                 if d.proc.poll() is not None or time.monotonic() > deadline:
                     raise SystemExit(f"daemon did not start, see {tmp}/daemon.stderr")
+        daemon_cpus = os.sched_getaffinity(d.proc.pid)
+        joined = join and len(daemon_cpus) == 1   # daemon.cpu (see the docstring)
+        if joined:
+            run_on(daemon_cpus)
         t_end_warm = time.monotonic() + warmup
         while time.monotonic() < t_end_warm:
             sub.recv(50)
@@ -214,12 +242,13 @@ def measure(tmp: Path, cache_dir: str, devices: list[dict], duration: float, war
         st = ctl.call("status")
         pub_drops = sub.lost - lost0
     finally:
+        run_on(ALL_CPUS)
         sub.close()
         ctl.close()
         stop_s = d.stop()
         ref.kill()
         ref.wait()
-    res = {"elapsed": elapsed, "cpu_pct": cpu, "ref_cpu_pct": ref_cpu, "threads": threads, "rss_mib": rss, "pub_drops": pub_drops,
+    res = {"daemon_cpus": sorted(daemon_cpus), "joined": joined, "elapsed": elapsed, "cpu_pct": cpu, "ref_cpu_pct": ref_cpu, "threads": threads, "rss_mib": rss, "pub_drops": pub_drops,
            "stop_s": stop_s, "devices": {}}
     for name, counts in seqs.items():
         s = st["devices"][name]
@@ -240,6 +269,10 @@ def report(title: str, r: dict, targets: bool) -> bool:
                     ("in daemon", "driver->PUB send,   motion")):
         p50, p99, mx, n = r[f"lat_{k}"]
         print(f"latency {what} p50 {p50:.3f} ms  p99 {p99:.3f} ms  max {mx:.3f} ms  ({n} messages)")
+    cpus = r["daemon_cpus"]
+    print(f"daemon threads on CPU {cpus[0]}, "
+          + ("the subscriber's too" if r["joined"] else "the subscriber on any CPU")
+          if len(cpus) == 1 else f"daemon and subscriber threads on any of CPUs {cpus}")
     print(f"daemon CPU {r['cpu_pct']:.2f} % of one core, RSS {r['rss_mib']:.1f} MiB, "
           f"SIGTERM to exit {r['stop_s']:.3f} s")
     print(f"  wake floor in the same window (a Python thread per device rate sleeping and waking "
@@ -272,6 +305,8 @@ def main() -> int:
     ap.add_argument("--skip-startup", action="store_true", help="skip the cold/warm start timing")
     ap.add_argument("--batch-period", type=float, default=None, metavar="S",
                     help="also run the 250+100 Hz case with daemon.batch_period S (CPU vs latency)")
+    ap.add_argument("--unpinned", action="store_true",
+                    help="also run the 250+100 Hz case with daemon.cpu null (threads on any CPU)")
     args = ap.parse_args()
     print(f"imud bench_live on {os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}")
     with tempfile.TemporaryDirectory(prefix="imud-bench-") as tmpd:
@@ -289,11 +324,15 @@ def main() -> int:
             report(f"fake 250 Hz + fake 100 Hz, daemon.batch_period {args.batch_period:g} s",
                    measure(tmp, cache, [fake("imu0", 250.0), fake("imu1", 100.0)], args.duration,
                            batch_period=args.batch_period), False)
+        if args.unpinned:
+            report("fake 250 Hz + fake 100 Hz, daemon.cpu null (the scheduler places the threads)",
+                   measure(tmp, cache, [fake("imu0", 250.0), fake("imu1", 100.0)], args.duration,
+                           cpu=None), False)
         if args.stress_duration > 0:
             rate = args.stress_rate
             ok &= report(f"stress: 2 fake devices at {rate:g} samples/s each",
                          measure(tmp, cache, [fake("s0", rate), fake("s1", rate)],
-                                 args.stress_duration), False)
+                                 args.stress_duration, join=False), False)
     return 0 if ok else 1
 
 

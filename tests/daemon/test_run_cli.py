@@ -133,3 +133,31 @@ def test_ctrl_c_stops_cleanly(tmp_path):
     took = d.stop(signal.SIGINT)
     assert d.proc.returncode == 0 and took < 1.0, d.stderr()
     assert "Traceback" not in d.stderr()
+
+
+def _cpus_of_every_thread(pid: int) -> set[frozenset]:
+    import os
+
+    return {frozenset(os.sched_getaffinity(int(t))) for t in os.listdir(f"/proc/{pid}/task")}
+
+
+@pytest.mark.parametrize("cpu", ["default", None])
+def test_daemon_threads_share_one_cpu_unless_told_not_to(tmp_path, cpu):
+    import os
+
+    mine = frozenset(os.sched_getaffinity(0))
+    d = DaemonProc(tmp_path, DEV, {} if cpu == "default" else {"cpu": cpu}, {"imu0": {}})
+    try:
+        d.wait_ready()
+        # drivers, consumer, control, ZeroMQ I/O: all of them, including those started late
+        expect = frozenset({max(mine)}) if cpu == "default" else mine
+        assert _cpus_of_every_thread(d.proc.pid) == {expect}
+    finally:
+        d.stop()
+
+
+def test_a_cpu_the_daemon_may_not_use_is_a_config_error(tmp_path):
+    r = run_cli(["run", "-c", write(tmp_path, f"daemon: {{cpu: 4095, ctl_endpoint: "
+                                    f"'tcp://127.0.0.1:{free_port()}'}}\n")])
+    assert r.returncode == 2
+    assert "daemon.cpu" in one_line(r.stderr)
