@@ -69,8 +69,9 @@ def name_os_thread(name: str) -> None:
 def pin_to_cpu(cpu: int | None, where: str = "daemon.cpu") -> int | None:
     """Run every thread of this process, and those it starts later, on one CPU.
 
-    ``cpu`` -1 is the last CPU the process may use (systemd's CPUAffinity=,
-    taskset); None leaves the placement to the scheduler. Returns the CPU.
+    ``cpu`` -1 is the last CPU the process may use (all of them, unless
+    systemd's CPUAffinity= or taskset narrowed the set); None leaves the
+    placement to the scheduler. Returns the CPU, or None if not pinned.
     """
     if cpu is None or not hasattr(os, "sched_setaffinity"):
         return None

@@ -3,6 +3,8 @@ and CURVE keeps clients without the right keys out of a protected daemon."""
 
 from __future__ import annotations
 
+import logging
+import os
 import socket
 
 import pytest
@@ -136,15 +138,11 @@ def test_ctrl_c_stops_cleanly(tmp_path):
 
 
 def _cpus_of_every_thread(pid: int) -> set[frozenset]:
-    import os
-
     return {frozenset(os.sched_getaffinity(int(t))) for t in os.listdir(f"/proc/{pid}/task")}
 
 
 @pytest.mark.parametrize("cpu", ["default", None])
 def test_daemon_threads_share_one_cpu_unless_told_not_to(tmp_path, cpu):
-    import os
-
     mine = frozenset(os.sched_getaffinity(0))
     d = DaemonProc(tmp_path, DEV, {} if cpu == "default" else {"cpu": cpu}, {"imu0": {}})
     try:
@@ -161,3 +159,15 @@ def test_a_cpu_the_daemon_may_not_use_is_a_config_error(tmp_path):
                                     f"'tcp://127.0.0.1:{free_port()}'}}\n")])
     assert r.returncode == 2
     assert "daemon.cpu" in one_line(r.stderr)
+
+
+def test_a_cpu_the_sandbox_forbids_is_a_warning_not_a_failure(monkeypatch, caplog):
+    from imud.daemon import pin_to_cpu
+
+    def refused(pid, cpus):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setaffinity", refused)   # a seccomp filter without it
+    with caplog.at_level(logging.WARNING, "imud.daemon"):
+        assert pin_to_cpu(-1) is None
+    assert "Operation not permitted" in caplog.text
