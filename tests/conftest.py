@@ -1,10 +1,16 @@
 """Shared test fixtures: paths to the repository's and ../shared's data, and the CLI."""
 
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+# A runner started in the background (a shell's `cmd &`) ignores SIGINT, and so would
+# every child it starts: the Ctrl-C tests need what an interactive shell gives them.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 REPO = Path(__file__).resolve().parent.parent
 SHARED = REPO.parent / "shared"
