@@ -233,26 +233,34 @@ def test_monitor_on_a_terminal_redraws_in_place_and_restores_the_cursor(publishe
     if pid == 0:   # child: stdout is the pty
         os.execv(sys.executable, [sys.executable, "-m", "imud", "monitor", publisher.endpoint,
                                   "--interval", "0.1"])
-    out = b""
-    deadline = time.monotonic() + 30
-    while b"link: ok" not in out and time.monotonic() < deadline:
-        if select.select([fd], [], [], 0.5)[0]:
-            out += os.read(fd, 65536)
-    assert b"link: ok" in out
-    os.kill(pid, signal.SIGINT)                     # Ctrl-C
-    tail = b""
-    while True:
-        try:
-            if not select.select([fd], [], [], 5)[0]:
+    out = tail = b""
+    try:
+        deadline = time.monotonic() + 30
+        while b"link: ok" not in out and time.monotonic() < deadline:
+            if select.select([fd], [], [], 0.5)[0]:
+                out += os.read(fd, 65536)
+        assert b"link: ok" in out
+        os.kill(pid, signal.SIGINT)                     # Ctrl-C
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:              # until the pty closes
+            try:
+                if not select.select([fd], [], [], 5)[0]:
+                    break
+                chunk = os.read(fd, 65536)
+            except OSError:                              # pty closed: child exited
                 break
-            chunk = os.read(fd, 65536)
-        except OSError:                              # pty closed: child exited
-            break
-        if not chunk:
-            break
-        tail += chunk
-    _, status_ = os.waitpid(pid, 0)
-    os.close(fd)
+            if not chunk:
+                break
+            tail += chunk
+    finally:
+        deadline = time.monotonic() + 10
+        while (done := os.waitpid(pid, os.WNOHANG))[0] == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        if done[0] == 0:                                 # still running: failed, clean up
+            os.kill(pid, signal.SIGKILL)
+            done = os.waitpid(pid, 0)
+        os.close(fd)
+    status_ = done[1]
     assert os.WIFEXITED(status_) and os.WEXITSTATUS(status_) == 0
     assert out.startswith(HIDE.encode())
     assert out.count(b"\x1b[H") >= 2                # redrawn in place, more than once

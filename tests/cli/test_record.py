@@ -65,10 +65,15 @@ def test_record_stopped_by_ctrl_c(daemon, tmp_path):
     out = tmp_path / "b.imudrec"
     p = subprocess.Popen([sys.executable, str(LAUNCH), "record", str(out), "--ctl", daemon.ctl],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert "recording to" in p.stderr.readline()
-    time.sleep(1.0)
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=30)
+    try:
+        assert "recording to" in p.stderr.readline()
+        time.sleep(1.0)
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:   # failed: leave no recorder behind
+            p.kill()
+            p.wait()
     assert p.returncode == 0, stderr
     assert "stopped by Ctrl-C" in stdout
     assert contiguous(read_recording(out)["imu0"][1])
