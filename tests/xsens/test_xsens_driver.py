@@ -77,6 +77,7 @@ class Run:
 
     def __exit__(self, *exc):
         self.dev.stop()
+        self.drain()     # what the driver pushed after the last collect: every sample counts
         self.dev.close()
         self.emu.stop()
 
@@ -138,7 +139,10 @@ def test_faults_resync_and_count_what_was_lost(tmp_path):
         # a stalled stream: no data for stall_timeout_s -> reconnect, gap counted
         run.emu.inject("stall", 1.5)
         wait(lambda: run.dev.status.reconnects >= 2, 15, "reconnect after stall")
-        run.collect(0.5)
+        before = len(run.seq)
+        end = time.monotonic() + 15
+        while len(run.seq) <= before + 40 and time.monotonic() < end:   # streaming again
+            run.collect(0.1)
     states = [s for s, _ in run.states]
     assert "disconnected" in states and states.count("streaming") >= 3
     seq = run.seq
