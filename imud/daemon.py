@@ -87,12 +87,18 @@ def pin_to_cpu(cpu: int | None, where: str = "daemon.cpu") -> int | None:
         log.warning("%s: cannot move to CPU %d (%s); the scheduler places the threads",
                     where, cpu, exc.strerror)
         return None
-    for tid in os.listdir("/proc/self/task"):   # threads inherit the mask of their creator
-        try:
-            os.sched_setaffinity(int(tid), {cpu})
-        except OSError:                          # gone meanwhile
-            pass
+    threads_on({cpu})
+    log.info("all threads on CPU %d (daemon.cpu)", cpu)
     return cpu
+
+
+def threads_on(cpus: set[int]) -> None:
+    """Every thread of this process on ``cpus``; threads started later inherit the mask."""
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except OSError:   # gone meanwhile
+            pass
 
 
 def _plain(obj):

@@ -54,6 +54,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from imud.client import Control, Subscriber  # noqa: E402
+from imud.daemon import threads_on  # noqa: E402
 from imud.errors import ImudError  # noqa: E402
 
 CLK_TCK = os.sysconf("SC_CLK_TCK")
@@ -112,15 +113,6 @@ while True:
 
 
 ALL_CPUS = os.sched_getaffinity(0)
-
-
-def run_on(cpus: set[int]) -> None:
-    """Every thread of this process (the subscriber, its ZeroMQ I/O thread) on ``cpus``."""
-    for tid in os.listdir("/proc/self/task"):
-        try:
-            os.sched_setaffinity(int(tid), cpus)
-        except OSError:
-            pass
 
 
 def rss_mib(pid: int) -> float:
@@ -201,7 +193,7 @@ def measure(tmp: Path, cache_dir: str, devices: list[dict], duration: float, war
         daemon_cpus = os.sched_getaffinity(d.proc.pid)
         joined = join and len(daemon_cpus) == 1   # daemon.cpu (see the docstring)
         if joined:
-            run_on(daemon_cpus)
+            threads_on(daemon_cpus)
         t_end_warm = time.monotonic() + warmup
         while time.monotonic() < t_end_warm:
             sub.recv(50)
@@ -242,14 +234,15 @@ def measure(tmp: Path, cache_dir: str, devices: list[dict], duration: float, war
         st = ctl.call("status")
         pub_drops = sub.lost - lost0
     finally:
-        run_on(ALL_CPUS)
+        threads_on(ALL_CPUS)
         sub.close()
         ctl.close()
         stop_s = d.stop()
         ref.kill()
         ref.wait()
-    res = {"daemon_cpus": sorted(daemon_cpus), "joined": joined, "elapsed": elapsed, "cpu_pct": cpu, "ref_cpu_pct": ref_cpu, "threads": threads, "rss_mib": rss, "pub_drops": pub_drops,
-           "stop_s": stop_s, "devices": {}}
+    res = {"daemon_cpus": sorted(daemon_cpus), "joined": joined, "elapsed": elapsed,
+           "cpu_pct": cpu, "ref_cpu_pct": ref_cpu, "threads": threads, "rss_mib": rss,
+           "pub_drops": pub_drops, "stop_s": stop_s, "devices": {}}
     for name, counts in seqs.items():
         s = st["devices"][name]
         res["devices"][name] = {"received": int(sum(counts)), "rate": sum(counts) / elapsed,
@@ -318,15 +311,16 @@ def main() -> int:
             print(f"start to first published sample: cold numba cache {cold:.2f} s, warm {warm:.2f} s")
         else:
             time_to_first_sample(tmp, cache)  # fill the cache
+        nominal = [fake("imu0", 250.0), fake("imu1", 100.0)]
         ok = report("fake 250 Hz + fake 100 Hz, real time",
-                    measure(tmp, cache, [fake("imu0", 250.0), fake("imu1", 100.0)], args.duration), True)
+                    measure(tmp, cache, nominal, args.duration), True)
         if args.batch_period:
             report(f"fake 250 Hz + fake 100 Hz, daemon.batch_period {args.batch_period:g} s",
-                   measure(tmp, cache, [fake("imu0", 250.0), fake("imu1", 100.0)], args.duration,
+                   measure(tmp, cache, nominal, args.duration,
                            batch_period=args.batch_period), False)
         if args.unpinned:
             report("fake 250 Hz + fake 100 Hz, daemon.cpu null (the scheduler places the threads)",
-                   measure(tmp, cache, [fake("imu0", 250.0), fake("imu1", 100.0)], args.duration,
+                   measure(tmp, cache, nominal, args.duration,
                            cpu=None), False)
         if args.stress_duration > 0:
             rate = args.stress_rate

@@ -25,9 +25,7 @@ def main(args) -> int:
     setup_logging(args.log_level or cfg.daemon.log_level)
     # The whole process, before any thread starts: a daemon embedded in another
     # process (the tests) leaves its host's placement alone.
-    cpu = pin_to_cpu(cfg.daemon.cpu, f"{cfg.source}: daemon.cpu")
-    if cpu is not None:
-        logging.getLogger("imud.daemon").info("all threads on CPU %d (daemon.cpu)", cpu)
+    pin_to_cpu(cfg.daemon.cpu, f"{cfg.source}: daemon.cpu")
     code = Daemon(cfg).run()
     # Everything is flushed and closed by now. Skip the interpreter's teardown,
     # which takes ~1 s once numba's LLVM is loaded: SIGTERM must end us within 1 s.
