@@ -136,11 +136,16 @@ def test_realtime_host_clock_is_paced_and_monotonic():
     dev = FakeDevice(cfg)
     assert dev.host_clock
     t0 = time.monotonic()
-    data, seq, host_ns = cat(run(dev, lambda b: sum(map(len, b)) >= 20))
+    data, seq, host_ns = cat(run(dev, lambda b: sum(map(len, b)) >= 150))
     elapsed = time.monotonic() - t0
     assert len(seq) <= elapsed * 100 + 5                # never ahead of the clock
     dt = np.diff(data[:, IN_T])
-    assert np.all(dt > 0) and np.allclose(dt, 0.01, rtol=0.011)   # device dt, slewed by <= 1 %
+    # device dt, slewed by <= 1 %; in the first pairing window (1 s) the time base may come
+    # down faster, to half the device's dt, if the pairing sample was late (a cold start)
+    acquiring = np.arange(len(dt)) < 110
+    assert np.all(dt > 0) and np.all(dt <= 0.01 * 1.011)
+    assert np.all(dt[acquiring] >= 0.005 * 0.999)
+    assert np.allclose(dt[~acquiring], 0.01, rtol=0.011)
     assert abs(data[-1, IN_T] - host_ns[-1] * 1e-9) < 0.5         # on the host's time axis
 
 
