@@ -361,6 +361,11 @@ class DaemonConfig:
     curve_authorized_dir: str = setting("", "directory of client public keys the server accepts "
                                         "(DIR/authorized from `imud keys DIR`)")
     curve_data: bool = setting(False, "protect the PUB socket with CURVE too (needs the keys above)")
+    pub_gate: bool = setting(True, "on a tcp:// pub_endpoint without curve_data, peers connect "
+                             "through the gate (imud/gate.py), which lets only the subscriptions "
+                             "a subscriber needs reach the XPUB (docs/protocol.md, \"Limits\"); "
+                             "false: the XPUB listens itself (a trusted network; ~2-3 % of a "
+                             "core less at 350 samples/s)")
     bias_capture_time: float = setting(2.0, "rest time averaged by the bias_capture command", "s",
                                        lo=0.1, hi=600.0)
     bias_capture_timeout: float = setting(60.0, "give up a bias capture if no rest phase that long "

@@ -16,35 +16,40 @@ they count here and their last values are answered from here too.
   that topic may see it twice and drop it by the seq; imud.client does).
 
 Any peer may connect to the data socket (without CURVE), so what a peer
-sends is bounded (docs/protocol.md, "Limits"): a subscription longer than
-``MAX_SUBSCRIPTION`` bytes ends that peer's connection in libzmq
-(ZMQ_MAXMSGSIZE: a subscription costs libzmq memory per byte, and no topic
-is that long); one pass reads at most ``SUB_BUDGET_S`` of subscriptions, so
-a flood never holds up the rows; equal prefixes of one pass are answered
-once, and a prefix gets at most one round of last values per
-``LAST_VALUE_GAP_S`` (a later request waits for the next round, it is not
-dropped). libzmq does not tell which peer a subscription came from, so these
-limits hold per prefix: whatever any number of peers send, re-sends stay
-below (prefixes of the topics) / LAST_VALUE_GAP_S rounds a second.
+sends is bounded (docs/protocol.md, "Limits"). On a tcp:// endpoint without
+CURVE the network talks to the gate (imud.gate), and the XPUB listens on a
+private ipc:// path behind it: libzmq keeps every prefix a peer sends in a
+trie, in the thread that sends the rows, and only the gate can keep a
+flood of them from it. Here, and alone where there is no gate (ipc://,
+CURVE): a frame longer than ``MAX_SUBSCRIPTION`` bytes ends that peer's
+connection in libzmq (ZMQ_MAXMSGSIZE); one pass reads at most
+``SUB_BUDGET_S`` of subscriptions, so a flood never holds up the rows; equal
+prefixes of one pass are answered once, and a prefix gets at most one round
+of last values per ``LAST_VALUE_GAP_S`` (a later request waits for the next
+round, it is not dropped). libzmq does not tell which peer a subscription
+came from, so these limits hold per prefix: whatever any number of peers
+send, re-sends stay below (prefixes of the topics) / LAST_VALUE_GAP_S rounds
+a second.
 
 Subscriptions are applied by hand (ZMQ_XPUB_MANUAL): a prefix enters the
 socket's subscription trie only when some topic the daemon can publish
-(``devices``: its devices' topics and the heartbeat) starts with it. Left to
-libzmq, every prefix a peer sends goes into the trie, in the thread that sends
-the rows: 10 000 distinct 100-byte prefixes held the rows up 0.4 s. A prefix
-that no topic has matches nothing anyway, so it is read and dropped.
+(``devices``: its devices' topics and the heartbeat) starts with it. A
+prefix that no topic has matches nothing anyway, so it is read and dropped
+(without the gate libzmq has stored it by then, until the peer leaves).
 """
 
 from __future__ import annotations
 
 import logging
+import shutil
 import time
 
 import numpy as np
 import zmq
 
 from imud import wire
-from imud.security import apply_server
+from imud.gate import Gate, private_ipc_path
+from imud.security import apply_server, split_tcp
 
 log = logging.getLogger("imud.publisher")
 
@@ -61,7 +66,7 @@ LAST_VALUE_GAP_S = 0.1    # s: shortest time between two rounds of last values f
 
 class Publisher:
     def __init__(self, ctx: zmq.Context, endpoint: str, sndhwm: int, curve=None,
-                 simulated: set[str] | frozenset = frozenset(), devices=None):
+                 simulated: set[str] | frozenset = frozenset(), devices=None, gate: bool = True):
         self.sock = ctx.socket(zmq.XPUB)
         self.sock.linger = 0
         self.sock.sndhwm = sndhwm
@@ -74,8 +79,25 @@ class Publisher:
         self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_SUBSCRIPTION)
         if curve is not None:
             apply_server(self.sock, curve)
-        self.sock.bind(endpoint)
-        self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
+        # without CURVE any peer may connect to a tcp:// endpoint: the gate (imud.gate) stands
+        # in front of the XPUB, which listens on a private ipc:// path (``gate``: daemon.pub_gate)
+        self.gate, self._ipc_dir = None, None
+        hp = split_tcp(endpoint) if curve is None and gate else None
+        if hp is None:
+            self.sock.bind(endpoint)
+            self.endpoint = self.sock.getsockopt_string(zmq.LAST_ENDPOINT)
+        else:
+            self._ipc_dir, path = private_ipc_path()
+            try:
+                self.sock.bind("ipc://" + path)
+                prefixes = None if self.topics is None else \
+                    {t[:k] for t in self.topics for k in range(len(t) + 1)}
+                self.gate = Gate(hp[0], 0 if hp[1] == "*" else int(hp[1]), path, prefixes)
+            except (OSError, zmq.ZMQError) as exc:
+                self.close()
+                raise zmq.ZMQError(getattr(exc, "errno", None) or 0, str(exc)) from None
+            self.endpoint = self.gate.endpoint
+            self.gate.start()
         # devices whose messages carry FLAG_SIMULATED; the heartbeat does when any does
         self.simulated = set(simulated)
         self._seq: dict[bytes, int] = {}
@@ -200,9 +222,18 @@ class Publisher:
             sent += self.native.sent
             errors += self.native.errors
             topics += self.native.topics_sent
-        return {"endpoint": self.endpoint, "sent": sent, "errors": errors,
-                "subscriptions": self.subscriptions, "last_value_sends": self.last_value_sends,
-                "topics": topics}
+        out = {"endpoint": self.endpoint, "sent": sent, "errors": errors,
+               "subscriptions": self.subscriptions, "last_value_sends": self.last_value_sends,
+               "topics": topics}
+        if self.gate is not None:
+            out["gate"] = self.gate.counters()
+        return out
 
     def close(self) -> None:
+        if self.gate is not None:
+            self.gate.close()
+            self.gate = None
         self.sock.close(0)
+        if self._ipc_dir is not None:
+            shutil.rmtree(self._ipc_dir, ignore_errors=True)
+            self._ipc_dir = None

@@ -149,7 +149,7 @@ class Daemon:
         try:
             self.pub = Publisher(self.ctx, d.pub_endpoint, d.sndhwm,
                                  curve if d.curve_data else None, simulated,
-                                 devices=[r.name for r in self.runners])
+                                 devices=[r.name for r in self.runners], gate=d.pub_gate)
         except zmq.ZMQError as exc:
             raise ImudError(f"daemon.pub_endpoint: cannot bind {d.pub_endpoint}: {exc}") from None
         try:

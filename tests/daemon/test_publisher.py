@@ -68,10 +68,14 @@ def test_new_subscription_gets_the_last_value_flagged(ctx):
     assert sub.recv(100) is None  # imu0 not asked for
 
 
-def test_subscriptions_are_applied_by_hand_and_only_for_the_daemons_topics(ctx):
-    """XPUB_MANUAL: the publisher subscribes and unsubscribes each peer itself, and a prefix
-    that none of its topics has (a flood of them fills libzmq's trie) is dropped."""
-    pub = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=1000, devices=["imu0"])
+@pytest.mark.parametrize("gate", [True, False], ids=["tcp-through-the-gate", "ipc-direct"])
+def test_subscriptions_are_applied_by_hand_and_only_for_the_daemons_topics(ctx, tmp_path, gate):
+    """A prefix that none of the topics has (a flood of them fills libzmq's trie) never
+    reaches the trie: on tcp:// the gate drops it before the XPUB (imud.gate); on ipc://
+    (no gate) XPUB_MANUAL: the publisher reads it and applies only the others itself."""
+    endpoint = "tcp://127.0.0.1:*" if gate else f"ipc://{tmp_path}/pub"
+    pub = Publisher(ctx, endpoint, sndhwm=1000, devices=["imu0"])
+    assert (pub.gate is not None) == gate
     wanted = Subscriber(pub.endpoint, topics=("imud/imu0/st",), ctx=ctx)
     other = Subscriber(pub.endpoint, topics=("x" * 100, "imud/imu0/status/longer"), ctx=ctx)
 
@@ -82,7 +86,9 @@ def test_subscriptions_are_applied_by_hand_and_only_for_the_daemons_topics(ctx):
             time.sleep(0.01)
         assert pub.subscriptions == n
 
-    settle(3)   # read: all three; applied: the one that a topic has
+    settle(1 if gate else 3)   # read: all three, or the one the gate let through
+    if gate:
+        assert pub.counters()["gate"]["dropped"] == 2 and pub.counters()["gate"]["passed"] == 1
     time.sleep(0.2)
     pub.poll_subscriptions()
     pub.json("imu0", wire.STATUS, {"state": "streaming"})

@@ -1,0 +1,452 @@
+"""The data socket's front door: the network talks ZMTP to this gate, the gate to the XPUB.
+
+libzmq's XPUB (PUB and XPUB_MANUAL alike) puts every prefix a peer subscribes
+to into a trie, in the thread that sends the rows, and keeps it until that
+peer leaves; no socket option bounds it. 100 000 distinct 100-byte prefixes
+from one peer took 470 MB and held the rows up 1.4 s (tools/fuzz_data.py).
+So without CURVE on the data socket (where any peer may connect) the XPUB
+listens on a private ``ipc://`` path (a 0700 directory) and this gate listens
+on the configured ``tcp://`` endpoint: one thread that accepts each peer, opens
+a connection to the XPUB for it, and passes the bytes through. The daemon's
+bytes go to the peer untouched; the peer's are read as ZMTP 3.0/3.1 frames
+(rfc.zeromq.org 23 and 37) and only what a subscriber needs gets through:
+
+- the greeting (NULL mechanism), READY, PING/PONG and ERROR commands;
+- subscriptions and cancels (3.0 messages ``\\x01prefix``/``\\x00prefix``,
+  3.1 commands SUBSCRIBE/CANCEL), and of those only a prefix some topic of
+  the daemon starts with (``prefixes``), a repeat of one at most once per
+  ``REPEAT_GAP_S`` per connection (it asks for the last values again), and a
+  cancel only of what that connection subscribed;
+- anything else (a data message, a frame over ``MAX_FRAME`` bytes, another
+  mechanism, ZMTP before 3.0) closes that peer's connection.
+
+So libzmq's trie holds at most the topics' prefixes per peer. Each peer's
+frames are read at most ``FRAMES_PER_S`` a second (a token bucket); a peer
+that sends faster is simply not read until its tokens refill, and TCP flow
+control makes it wait: a flood costs the gate a bounded share of a CPU and
+no memory. A slow peer: at most ``OUT_LIMIT`` bytes wait here for it, then
+the gate stops reading its XPUB connection and the XPUB drops messages to
+that peer alone at its high-water mark, as it would without the gate.
+Connections: at most ``MAX_PEERS``, and ``MAX_PEERS_PER_HOST`` from one remote
+address (this host's own processes may use the rest); more are closed at once.
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import ipaddress
+import logging
+import os
+import select
+import socket
+import struct
+import tempfile
+import threading
+import time
+
+log = logging.getLogger("imud.gate")
+
+MAX_FRAME = 1024          # bytes of a frame's body a peer may send (a READY with metadata ~100)
+FRAMES_PER_S = 1000       # frames read per second and peer (a client subscribes a few times)
+RESUME_FRAMES = 100       # a throttled peer is read again once this many frames are due (10 wakes/s)
+REPEAT_GAP_S = 0.1        # s between two passes of one prefix on one connection
+OUT_LIMIT = 1 << 20       # bytes waiting for one peer before its XPUB connection is not read
+MAX_PEERS = 128           # 3 descriptors each (the gate's two, the XPUB's one)
+MAX_PEERS_PER_HOST = 32
+_CHUNK = 1 << 16
+_GREETING = 64
+_SIGNATURE = 10
+_SIOCGIFADDR = 0x8915
+_IN, _OUT = select.EPOLLIN, select.EPOLLOUT
+_READABLE = select.EPOLLIN | select.EPOLLERR | select.EPOLLHUP   # recv tells which
+
+_CMD_PASS = {b"READY", b"PING", b"PONG", b"ERROR"}
+
+
+class Refused(Exception):
+    """The peer sent what a subscriber does not: its connection is closed."""
+
+
+def _loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host.split("%")[0]).is_loopback
+    except ValueError:
+        return False
+
+
+def bind_address(host: str) -> tuple[int, str]:
+    """(address family, address) a tcp:// endpoint's host binds to: ``*``, an IPv4 or
+    IPv6 address, a host name, or an interface name (its IPv4 address, as libzmq)."""
+    if host == "*":
+        return socket.AF_INET, "0.0.0.0"
+    try:
+        ip = ipaddress.ip_address(host)
+        return (socket.AF_INET6 if ip.version == 6 else socket.AF_INET), str(ip)
+    except ValueError:
+        pass
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            got = fcntl.ioctl(s.fileno(), _SIOCGIFADDR, struct.pack("256s", host.encode()[:15]))
+        return socket.AF_INET, socket.inet_ntoa(got[20:24])
+    except OSError:
+        pass
+    try:      # IPv4 first, as libzmq without ZMQ_IPV6 (its clients would not find an IPv6 bind)
+        info = socket.getaddrinfo(host, None, socket.AF_INET, socket.SOCK_STREAM)
+    except socket.gaierror:
+        info = socket.getaddrinfo(host, None, socket.AF_UNSPEC, socket.SOCK_STREAM)
+    family, *_, addr = info[0]
+    return family, addr[0]
+
+
+class _Peer:
+    __slots__ = ("sock", "inner", "host", "inbuf", "to_inner", "to_peer", "sent", "greeted", "greeted_n", "from_inner",
+                 "tokens", "t_tokens", "throttled", "subs", "mask_peer", "mask_inner")
+
+    def __init__(self, sock, inner, host, now):
+        self.sock, self.inner, self.host = sock, inner, host
+        self.inbuf = bytearray()       # the peer's bytes not parsed yet
+        self.to_inner = bytearray()    # parsed frames that pass, for the XPUB
+        self.to_peer = bytearray()     # the XPUB's bytes for the peer, from ``sent`` on
+        self.sent = 0
+        self.greeted, self.greeted_n = False, 0   # greeting done; its bytes passed so far
+        self.from_inner = 0                       # bytes the XPUB sent (counted to its greeting)
+        self.tokens, self.t_tokens = float(FRAMES_PER_S), now
+        self.throttled = False                    # out of tokens: not read until RESUME_FRAMES
+        self.subs: dict[bytes, float] = {}   # prefix -> when it last passed
+        self.mask_peer = self.mask_inner = 0
+
+
+class Gate:
+    """Listens on ``host``:``port`` and serves each peer through the XPUB at ``ipc_path``.
+
+    ``prefixes``: every prefix of every topic (None: any prefix passes).
+    Counters (``counters()``): peers now, accepted, refused (connections closed
+    for what the peer sent or for the limits), subscriptions passed and dropped,
+    throttled (times a peer had to wait for its tokens).
+    """
+
+    def __init__(self, host: str, port: int, ipc_path: str, prefixes: set[bytes] | None):
+        family, addr = bind_address(host)
+        self.listener = socket.socket(family, socket.SOCK_STREAM)
+        self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            self.listener.bind((addr, port))
+        except OSError:
+            self.listener.close()
+            raise
+        self.listener.listen(128)
+        self.listener.setblocking(False)
+        bound = self.listener.getsockname()
+        self.endpoint = f"tcp://[{bound[0]}]:{bound[1]}" if family == socket.AF_INET6 \
+            else f"tcp://{bound[0]}:{bound[1]}"
+        self.ipc_path = ipc_path
+        self.prefixes = prefixes
+        self.peers: dict[socket.socket, _Peer] = {}
+        self.per_host: dict[str, int] = {}
+        self.stats = dict(peers=0, accepted=0, refused=0, passed=0, dropped=0, throttled=0)
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._stop = False
+        self._listen_again = None   # when accepting resumes after a failed accept
+        self._throttled: set[_Peer] = set()
+        self.ep = select.epoll()
+        self._fds: dict[int, tuple] = {}   # fd -> (peer, side) of the peers' sockets
+        self.ep.register(self.listener.fileno(), _IN)
+        self.ep.register(self._wake_r.fileno(), _IN)
+        self.thread = threading.Thread(target=self._run, name="imud-gate", daemon=True)
+
+    def start(self) -> None:
+        self.thread.start()
+
+    def close(self) -> None:
+        self._stop = True
+        try:
+            self._wake_w.send(b"x")
+        except OSError:
+            pass
+        if self.thread.is_alive():
+            self.thread.join(2.0)
+        for p in list(self.peers.values()):
+            self._drop(p)
+        self.ep.close()
+        for s in (self.listener, self._wake_r, self._wake_w):
+            s.close()
+
+    def counters(self) -> dict:
+        return dict(self.stats, peers=len(self.peers))
+
+    # ------------------------------------------------------------------ loop
+    def _run(self) -> None:
+        while not self._stop:
+            timeout = self._throttle_wait()
+            for fd, mask in self.ep.poll(-1 if timeout is None else timeout):
+                got = self._fds.get(fd)
+                if got is not None:
+                    self._serve(got[0], got[1], mask)
+                elif fd == self.listener.fileno():
+                    self._accept()
+                elif fd == self._wake_r.fileno():
+                    self._wake_r.recv(64)
+            now = time.monotonic()
+            if self._listen_again is not None and now >= self._listen_again:
+                self._listen_again = None
+                self.ep.register(self.listener.fileno(), _IN)
+            for peer in [p for p in self._throttled if self._refill(p, now) >= RESUME_FRAMES]:
+                self._throttled.discard(peer)
+                peer.throttled = False
+                self._step(peer)
+
+    def _throttle_wait(self) -> float | None:
+        """Time until a throttled peer may be read again or accepting resumes (None: never)."""
+        if not self._throttled and self._listen_again is None:
+            return None
+        now = time.monotonic()
+        waits = [(RESUME_FRAMES - p.tokens) / FRAMES_PER_S - (now - p.t_tokens)
+                 for p in self._throttled]
+        if self._listen_again is not None:
+            waits.append(self._listen_again - now)
+        return max(0.001, min(waits)) if waits else None
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                sock, addr = self.listener.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:   # EMFILE and the like: no accepting for a second
+                log.warning("data socket: accept failed, pausing 1 s: %s", exc)
+                self.ep.unregister(self.listener.fileno())
+                self._listen_again = time.monotonic() + 1.0
+                return
+            host = addr[0]
+            if len(self.peers) >= MAX_PEERS or (self.per_host.get(host, 0) >= MAX_PEERS_PER_HOST
+                                                and not _loopback(host)):
+                self.stats["refused"] += 1
+                sock.close()
+                continue
+            try:
+                inner = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+                inner.connect(self.ipc_path)
+            except OSError as exc:
+                log.warning("data socket: no connection to the publisher: %s", exc)
+                inner.close()
+                sock.close()
+                continue
+            for s in (sock, inner):
+                s.setblocking(False)
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            peer = _Peer(sock, inner, host, time.monotonic())
+            self.peers[sock] = peer
+            self.per_host[host] = self.per_host.get(host, 0) + 1
+            self.stats["accepted"] += 1
+            self._arm(peer)
+
+    # ------------------------------------------------------------- one peer
+    def _serve(self, peer: _Peer, side: str, mask: int) -> None:
+        if mask & _READABLE:
+            try:
+                data = (peer.inner if side == "inner" else peer.sock).recv(_CHUNK)
+            except (BlockingIOError, InterruptedError):
+                data = None
+            except OSError:
+                data = b""
+            if data == b"":                      # closed, by the peer or by the XPUB
+                self._drop(peer)
+                return
+            if data and side == "inner":
+                if peer.from_inner >= _GREETING and peer.sent == len(peer.to_peer):
+                    self._pass_through(peer, data)   # the rows' path: nothing else to do
+                    return
+                peer.to_peer += data
+                peer.from_inner = min(_GREETING, peer.from_inner + len(data))
+            elif data:
+                peer.inbuf += data
+        self._step(peer)
+
+    def _pass_through(self, peer: _Peer, data: bytes) -> None:
+        """The XPUB's bytes straight on to a peer that has nothing waiting."""
+        try:
+            n = peer.sock.send(data)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        except OSError:
+            self._drop(peer)
+            return
+        if n < len(data):
+            peer.to_peer += memoryview(data)[n:]
+            self._arm(peer)
+
+    def _step(self, peer: _Peer) -> None:
+        """Parse what waits, send what can go, and set what to wait for."""
+        try:
+            self._parse(peer)
+            self._flush_inner(peer)
+            self._flush_peer(peer)
+        except Refused as exc:
+            self.stats["refused"] += 1
+            log.info("data socket: closed the connection of %s: %s", peer.host, exc)
+            self._drop(peer)
+            return
+        except OSError:
+            self._drop(peer)
+            return
+        self._arm(peer)
+
+    def _flush_peer(self, peer: _Peer) -> None:
+        if peer.sent < len(peer.to_peer):
+            try:
+                peer.sent += peer.sock.send(memoryview(peer.to_peer)[peer.sent:])
+            except (BlockingIOError, InterruptedError):
+                pass
+            if peer.sent == len(peer.to_peer):
+                peer.to_peer.clear()
+                peer.sent = 0
+            elif peer.sent > OUT_LIMIT // 2:
+                del peer.to_peer[:peer.sent]
+                peer.sent = 0
+
+    def _flush_inner(self, peer: _Peer) -> None:
+        if peer.to_inner:
+            try:
+                n = peer.inner.send(peer.to_inner)
+            except (BlockingIOError, InterruptedError):
+                return
+            del peer.to_inner[:n]
+
+    def _arm(self, peer: _Peer) -> None:
+        want_peer = _OUT if peer.sent < len(peer.to_peer) else 0
+        if not peer.throttled and len(peer.inbuf) < _CHUNK and len(peer.to_inner) < _CHUNK:
+            want_peer |= _IN
+        want_inner = _OUT if peer.to_inner else 0
+        if len(peer.to_peer) - peer.sent < OUT_LIMIT:
+            want_inner |= _IN
+        peer.mask_peer = self._set(peer.sock, peer.mask_peer, want_peer, (peer, "peer"))
+        peer.mask_inner = self._set(peer.inner, peer.mask_inner, want_inner, (peer, "inner"))
+
+    def _set(self, sock, old: int, new: int, data) -> int:
+        if new != old:
+            fd = sock.fileno()
+            if old == 0:
+                self.ep.register(fd, new)
+                self._fds[fd] = data
+            elif new == 0:
+                self.ep.unregister(fd)
+                del self._fds[fd]
+            else:
+                self.ep.modify(fd, new)
+        return new
+
+    def _drop(self, peer: _Peer) -> None:
+        if self.peers.pop(peer.sock, None) is None:
+            return
+        self._throttled.discard(peer)
+        for sock, mask in ((peer.sock, peer.mask_peer), (peer.inner, peer.mask_inner)):
+            if mask:
+                self._fds.pop(sock.fileno(), None)
+                try:
+                    self.ep.unregister(sock.fileno())
+                except OSError:
+                    pass
+            sock.close()
+        n = self.per_host.get(peer.host, 1) - 1
+        if n > 0:
+            self.per_host[peer.host] = n
+        else:
+            self.per_host.pop(peer.host, None)
+
+    # -------------------------------------------------------------- parsing
+    def _refill(self, peer: _Peer, now: float) -> float:
+        peer.tokens = min(float(FRAMES_PER_S), peer.tokens + (now - peer.t_tokens) * FRAMES_PER_S)
+        peer.t_tokens = now
+        return peer.tokens
+
+    def _parse(self, peer: _Peer) -> None:
+        buf = peer.inbuf
+        if not peer.greeted:
+            # libzmq's pace (it closes a connection that sends it all at once): the
+            # signature, the rest once the XPUB's signature and version are back, the
+            # frames once its whole greeting is; checked as far as it has come
+            g = bytes(buf[:_GREETING])
+            if (g[:1] and g[0] != 0xFF) or (len(g) > 9 and g[9] != 0x7F) \
+                    or (len(g) > 10 and g[10] < 3):
+                raise Refused("not a ZMTP 3 greeting")
+            if len(g) >= 32 and g[12:32].rstrip(b"\0") != b"NULL":
+                raise Refused("mechanism is not NULL")
+            upto = min(len(g), _SIGNATURE if peer.from_inner <= _SIGNATURE else _GREETING)
+            peer.to_inner += g[peer.greeted_n:upto]
+            peer.greeted_n = max(peer.greeted_n, upto)
+            if peer.greeted_n < _GREETING:
+                return
+            del buf[:_GREETING]
+            peer.greeted = True
+        if peer.from_inner < _GREETING:
+            return
+        pos, now = 0, time.monotonic()
+        self._refill(peer, now)
+        while len(buf) - pos >= 2 and len(peer.to_inner) < _CHUNK:
+            if peer.tokens < 1.0:
+                peer.throttled = True
+                self._throttled.add(peer)
+                self.stats["throttled"] += 1
+                break
+            flags = buf[pos]
+            if flags & 0xF8:
+                raise Refused("reserved frame flags")
+            head = 9 if flags & 0x02 else 2
+            if len(buf) - pos < head:
+                break
+            size = int.from_bytes(buf[pos + 1:pos + head], "big")
+            if size > MAX_FRAME:
+                raise Refused(f"a frame of {size} bytes (at most {MAX_FRAME})")
+            end = pos + head + size
+            if len(buf) < end:
+                break
+            self._frame(peer, flags, bytes(buf[pos + head:end]), buf[pos:end], now)
+            peer.tokens -= 1.0
+            pos = end
+        del buf[:pos]
+
+    def _frame(self, peer: _Peer, flags: int, body: bytes, raw, now: float) -> None:
+        if flags & 0x04:                              # a command
+            if flags & 0x01 or not body:
+                raise Refused("a malformed command")
+            name = body[1:1 + body[0]]
+            if name in _CMD_PASS:
+                peer.to_inner += raw
+            elif name in (b"SUBSCRIBE", b"CANCEL"):
+                self._subscription(peer, name == b"SUBSCRIBE", body[1 + body[0]:], raw, now)
+            else:
+                raise Refused(f"command {name[:20]!r}")
+        elif flags & 0x01 or not body or body[0] > 1:
+            raise Refused("a data message (a subscriber sends subscriptions only)")
+        else:
+            self._subscription(peer, body[0] == 1, body[1:], raw, now)
+
+    def _subscription(self, peer: _Peer, subscribe: bool, prefix: bytes, raw, now: float) -> None:
+        if self.prefixes is not None and prefix not in self.prefixes:
+            self.stats["dropped"] += 1           # matches nothing this daemon sends
+            return
+        if subscribe:
+            last = peer.subs.get(prefix)
+            if last is not None and now - last < REPEAT_GAP_S:
+                self.stats["dropped"] += 1
+                return
+            peer.subs[prefix] = now
+        elif peer.subs.pop(prefix, None) is None:
+            self.stats["dropped"] += 1
+            return
+        self.stats["passed"] += 1
+        peer.to_inner += raw
+
+
+def private_ipc_path() -> tuple[str, str]:
+    """(directory, path) for the XPUB's ipc:// socket: a new 0700 directory, so only
+    this user reaches the XPUB behind the gate."""
+    base = (os.environ.get("RUNTIME_DIRECTORY") or os.environ.get("XDG_RUNTIME_DIR") or "").split(":")[0] or None
+    try:
+        d = tempfile.mkdtemp(prefix="imud-pub-", dir=base)
+    except OSError as exc:
+        if base is None or exc.errno not in (errno.EACCES, errno.ENOENT, errno.EROFS):
+            raise
+        d = tempfile.mkdtemp(prefix="imud-pub-")
+    return d, os.path.join(d, "xpub")

@@ -1,0 +1,185 @@
+"""The data socket's gate (imud.gate) with real peers: libzmq subscribers and raw ZMTP
+spoken by hand, against a real Publisher in front of its XPUB."""
+
+from __future__ import annotations
+
+import os
+import socket
+import stat
+import time
+
+import numpy as np
+import pytest
+import zmq
+
+from imud import gate as gate_mod
+from imud import wire
+from imud.client import Subscriber
+from imud.publisher import Publisher
+
+GREETING_30 = b"\xff" + bytes(8) + b"\x7f\x03\x00NULL" + bytes(16) + b"\x00" + bytes(31)
+READY_SUB = b"\x04\x19\x05READY\x0bSocket-Type\x00\x00\x00\x03SUB"
+
+
+@pytest.fixture
+def pub():
+    ctx = zmq.Context()
+    p = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=1000, devices=["imu0"])
+    yield p
+    p.close()
+    ctx.destroy(0)
+
+
+def raw_peer(pub: Publisher, greeting: bytes = GREETING_30 + READY_SUB) -> socket.socket:
+    host, port = pub.endpoint[len("tcp://"):].rsplit(":", 1)
+    c = socket.create_connection((host, int(port)))
+    c.sendall(greeting)
+    c.settimeout(3.0)
+    return c
+
+
+def frame(body: bytes, flags: int = 0) -> bytes:
+    return bytes([flags]) + bytes([len(body)]) + body if len(body) < 256 else \
+        bytes([flags | 0x02]) + len(body).to_bytes(8, "big") + body
+
+
+def until(cond, timeout=5.0, pub=None):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pub is not None:
+            pub.poll_subscriptions()
+        if cond():
+            return True
+        time.sleep(0.01)
+    return cond()
+
+
+def closed_by_gate(c: socket.socket) -> bool:
+    """The gate closed this connection (what the XPUB sent before may still come)."""
+    try:
+        while True:
+            data = c.recv(65536)
+            if not data:
+                return True
+    except socket.timeout:
+        return False
+    except ConnectionResetError:
+        return True
+
+
+def test_only_the_topics_prefixes_pass_and_a_repeat_once_per_gap(pub):
+    c = raw_peer(pub)
+    c.sendall(frame(b"\x01imud/imu0/") * 5 + frame(b"\x01imud/imu0/raw/longer") + frame(b"\x01nope")
+              + frame(b"\x00imud/imu1/"))       # a cancel of what it never subscribed
+    g = pub.gate
+    assert until(lambda: g.counters()["dropped"] == 7, pub=pub)
+    assert g.counters()["passed"] == 1 and pub.subscriptions == 1
+    time.sleep(gate_mod.REPEAT_GAP_S + 0.05)
+    c.sendall(frame(b"\x01imud/imu0/"))         # asks for the last values again: passes
+    assert until(lambda: pub.subscriptions == 2, pub=pub)
+    c.sendall(frame(b"\x00imud/imu0/"))         # its cancel passes too
+    assert until(lambda: g.counters()["passed"] == 3, pub=pub)
+    c.close()
+
+
+def test_a_libzmq_subscriber_gets_rows_and_last_values_through_the_gate(pub):
+    pub.json("imu0", wire.STATUS, {"state": "streaming"})
+    with Subscriber(pub.endpoint, topics=("imud/imu0/",)) as sub:
+        m = None
+        deadline = time.monotonic() + 5
+        while m is None and time.monotonic() < deadline:
+            pub.poll_subscriptions()
+            m = sub.recv(20)
+        assert m.last_value and m.data == {"state": "streaming"}   # a 3.1 SUBSCRIBE command passed
+        rows = np.arange(20.0).reshape(2, 10)
+        pub.rows("imu0", wire.RAW, rows, 0, 1, 2)
+        got = sub.recv(2000)
+        assert got.topic == "imud/imu0/raw" and np.array_equal(got.rows, rows)
+
+
+@pytest.mark.parametrize("what, data", [
+    ("HTTP", b"GET / HTTP/1.1\r\nHost: x\r\n\r\n"),
+    ("ZMTP 2", b"\xff" + bytes(8) + b"\x7f\x01\x02" + bytes(60)),
+    ("PLAIN", b"\xff" + bytes(8) + b"\x7f\x03\x00PLAIN" + bytes(15) + b"\x00" + bytes(31)),
+    ("data message", GREETING_30 + READY_SUB + frame(b"hello")),
+    ("multi-part", GREETING_30 + READY_SUB + frame(b"\x01imud/", 0x01) + frame(b"x")),
+    ("frame over 1024", GREETING_30 + READY_SUB + frame(b"\x01" + b"a" * 2000)),
+    ("2**60 bytes", GREETING_30 + READY_SUB + b"\x02" + (1 << 60).to_bytes(8, "big")),
+    ("reserved flags", GREETING_30 + READY_SUB + frame(b"\x01imud/", 0x10)),
+    ("unknown command", GREETING_30 + READY_SUB + frame(b"\x04JOIN", 0x04)),
+])
+def test_what_a_subscriber_does_not_send_closes_that_connection_only(pub, what, data):
+    healthy = Subscriber(pub.endpoint, topics=("imud/imu0/raw",))
+    assert until(lambda: pub.subscriptions == 1, pub=pub)
+    c = raw_peer(pub, data)
+    assert closed_by_gate(c), what
+    c.close()
+    assert pub.gate.counters()["refused"] == 1
+    pub.rows("imu0", wire.RAW, np.zeros((1, 10)), 0, 1, 2)
+    assert healthy.recv(2000) is not None
+    healthy.close()
+
+
+def test_a_flood_is_read_at_the_frame_rate_and_held_in_tcp(pub):
+    c = raw_peer(pub)
+    c.setblocking(False)
+    burst = frame(b"\x01imud/") * 20000
+    sent, t0 = 0, time.monotonic()
+    while time.monotonic() - t0 < 1.5:      # as much as TCP takes in 1.5 s
+        try:
+            sent += c.send(burst)
+        except BlockingIOError:
+            time.sleep(0.01)
+    elapsed = time.monotonic() - t0
+    n = pub.gate.counters()
+    read = n["passed"] + n["dropped"]
+    assert sent // 3 > 2 * read                 # far more sent than read: TCP holds the rest
+    assert read <= gate_mod.FRAMES_PER_S * (elapsed + 1.5)
+    assert n["throttled"] > 0 and n["passed"] <= 1 + elapsed / gate_mod.REPEAT_GAP_S + 2
+    peer = next(iter(pub.gate.peers.values()))
+    assert len(peer.inbuf) <= 2 * (1 << 16)     # what the gate holds for it stays bounded
+    c.close()
+
+
+def test_connections_beyond_the_limit_are_closed_at_once(pub, monkeypatch):
+    monkeypatch.setattr(gate_mod, "MAX_PEERS", 3)
+    peers = [raw_peer(pub) for _ in range(3)]
+    assert until(lambda: pub.gate.counters()["peers"] == 3)
+    extra = raw_peer(pub)
+    assert closed_by_gate(extra)
+    assert pub.gate.counters()["refused"] == 1
+    for c in peers + [extra]:
+        c.close()
+    assert until(lambda: pub.gate.counters()["peers"] == 0)
+
+
+def test_bind_addresses_like_libzmq():
+    assert gate_mod.bind_address("*") == (socket.AF_INET, "0.0.0.0")
+    assert gate_mod.bind_address("127.0.0.1") == (socket.AF_INET, "127.0.0.1")
+    assert gate_mod.bind_address("::1") == (socket.AF_INET6, "::1")
+    assert gate_mod.bind_address("lo") == (socket.AF_INET, "127.0.0.1")   # an interface
+    assert gate_mod.bind_address("localhost") == (socket.AF_INET, "127.0.0.1")   # IPv4 first
+
+
+def test_ipc_and_pub_gate_off_bind_the_xpub_itself(tmp_path):
+    ctx = zmq.Context()
+    try:
+        p = Publisher(ctx, f"ipc://{tmp_path}/pub", sndhwm=10)
+        assert p.gate is None and p.endpoint == f"ipc://{tmp_path}/pub" and "gate" not in p.counters()
+        p.close()
+        p = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=10, gate=False)   # daemon.pub_gate: false
+        assert p.gate is None and "gate" not in p.counters()
+        with Subscriber(p.endpoint, topics=("imud/",)) as sub:
+            assert until(lambda: p.subscriptions == 1, pub=p)
+            p.json("imu0", wire.STATUS, {"state": "streaming"})
+            assert sub.recv(2000) is not None
+        p.close()
+    finally:
+        ctx.destroy(0)
+
+
+def test_the_xpubs_ipc_path_is_private_and_removed(pub):
+    path = pub.gate.ipc_path
+    assert stat.S_IMODE(os.stat(os.path.dirname(path)).st_mode) == 0o700
+    pub.close()
+    assert not os.path.exists(os.path.dirname(path))
