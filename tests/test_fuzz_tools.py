@@ -37,13 +37,13 @@ def test_bounded_control_fuzz_run():
 
 
 def test_bounded_data_socket_run():
-    """Flood, 1 MiB subscriptions, garbage and churn against a real daemon: fresh rows go on,
-    memory stays put, the 1 MiB subscriptions are dropped at the door."""
-    result = __import__("fuzz_data").run(30000, seconds=2.0, late_ms=1000.0, memory_mb=60.0,
-                                         distinct=False)
+    """Flood, 1 MiB subscriptions, distinct prefixes, garbage and churn against a real daemon:
+    fresh rows go on, memory stays put, the 1 MiB subscriptions are dropped at the door."""
+    result = __import__("fuzz_data").run(30000, seconds=2.0, late_ms=1000.0, memory_mb=60.0)
     assert_clean(result)
     f = result.figures
     assert f["flood"]["sent"] >= 1000 and f["flood"]["fresh"] > 0
     assert f["flood"]["last_value_sends"] < 500          # not one round per SUBSCRIBE
     assert f["large"]["sent"] == 38 and f["large"]["rss_peak_mb"] - f["large"]["rss_before_mb"] < 30
     assert f["churn"]["fresh"] > 0
+    assert f["distinct"]["sent"] == 3000 and f["distinct"]["subscriptions"] == 0   # none got past the gate

@@ -11,10 +11,10 @@ each from peer processes of their own:
 - flood: one XSUB peer sends SUBSCRIBE "" as fast as it can (up to N
   messages or S seconds);
 - large: 38 subscriptions of 1 MiB, each on a new connection;
-- distinct: one peer subscribes to N/10 different 100-byte prefixes (a known
-  limit of libzmq, reported as such and not counted: each distinct prefix
-  costs the XPUB socket's thread a trie insertion and ~50 bytes per byte of
-  prefix until the peer leaves; docs/protocol.md, "Limits");
+- distinct: one peer subscribes to N/10 different 100-byte prefixes (libzmq
+  would keep each in its trie, ~50 bytes per byte of prefix, until the peer
+  leaves; the gate in front of it, imud.gate, lets only the topics' prefixes
+  through);
 - garbage: 200 connections sending random bytes, a ZMTP greeting then
   random bytes, or a frame header claiming 2**60 bytes;
 - churn: 1000 subscribers that connect, subscribe and leave.
@@ -113,8 +113,8 @@ class Healthy(threading.Thread):
         return out
 
 
-def phase(camp, name, d, healthy, ctl, mode, n, seconds, known_limit=False,
-          late_ms=LATE_NS / 1e6, memory_mb=MEMORY_MB):
+def phase(camp, name, d, healthy, ctl, mode, n, seconds, late_ms=LATE_NS / 1e6,
+          memory_mb=MEMORY_MB):
     """Run one hostile peer to its end; one case per message or connection it sent."""
     pid = d.proc.pid
     healthy.take()
@@ -154,15 +154,12 @@ def phase(camp, name, d, healthy, ctl, mode, n, seconds, known_limit=False,
                         f"(longest wait {seen['worst_gap_ms']:.1f} ms)")
     if peak - rss0 > memory_mb:
         problems.append(f"memory: {rss0:.0f} MB -> {peak:.0f} MB")
-    if problems and known_limit:   # reported every run, not counted: docs/protocol.md, "Limits"
-        camp.result.notes[f"KNOWN LIMIT {name}"] = "; ".join(problems)
-    elif problems:
-        for p in problems:
-            camp.fail(name, p)
+    for p in problems:
+        camp.fail(name, p)
 
 
 def run(n: int, seconds: float = 10.0, late_ms: float = LATE_NS / 1e6,
-        memory_mb: float = MEMORY_MB, distinct: bool = True):
+        memory_mb: float = MEMORY_MB):
     """The phases of the module docstring; ``n`` flood messages (the other phases scale
     with it up to their sizes there)."""
     camp = Campaign("data socket peers")
@@ -181,9 +178,7 @@ def run(n: int, seconds: float = 10.0, late_ms: float = LATE_NS / 1e6,
             phase(camp, "idle", d, healthy, ctl, "churn", 0, 0.0, **lim)
             phase(camp, "flood", d, healthy, ctl, "flood", n, seconds, **lim)
             phase(camp, "large", d, healthy, ctl, "large", 38, 60.0, **lim)
-            if distinct:
-                phase(camp, "distinct", d, healthy, ctl, "distinct", max(1, n // 10), seconds,
-                      known_limit=True, **lim)
+            phase(camp, "distinct", d, healthy, ctl, "distinct", max(1, n // 10), seconds, **lim)
             phase(camp, "garbage", d, healthy, ctl, "garbage", min(200, max(3, n // 100)), 60.0, **lim)
             phase(camp, "churn", d, healthy, ctl, "churn", min(1000, max(3, n // 100)), 120.0, **lim)
             camp.case("answers after", lambda: None if ctl.call("ping")["pong"] else "no pong")

@@ -4,7 +4,8 @@
 
 Prints how many messages or connections it sent. MODE: flood (SUBSCRIBE ""
 as fast as it can), large (1 MiB subscriptions, one connection each),
-distinct (different 100-byte prefixes), garbage (random bytes, a greeting
+distinct (different 100-byte prefixes; flood and distinct stay connected for
+SECONDS, so what the daemon has not read yet keeps pressing), garbage (random bytes, a greeting
 then random bytes, a frame header claiming 2**60 bytes), churn (subscribers
 that connect, subscribe and leave).
 """
@@ -89,6 +90,10 @@ def main() -> None:
             s.poll(20)
             s.close(0)
             sent += 1
+    if mode in ("flood", "distinct"):
+        # stay connected for the whole phase: what the daemon has not read yet keeps
+        # pressing on it (leaving at once would drop the peer's queue with the peer)
+        time.sleep(max(0.0, end - time.monotonic()))
     print(sent, flush=True)
 
 
