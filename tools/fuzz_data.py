@@ -15,6 +15,8 @@ each from peer processes of their own:
   would keep each in its trie, ~50 bytes per byte of prefix, until the peer
   leaves; the gate in front of it, imud.gate, lets only the topics' prefixes
   through);
+- swarm: 100 peers at once, each flooding SUBSCRIBE "" and short distinct
+  prefixes;
 - garbage: 200 connections sending random bytes, a ZMTP greeting then
   random bytes, or a frame header claiming 2**60 bytes;
 - churn: 1000 subscribers that connect, subscribe and leave.
@@ -179,6 +181,7 @@ def run(n: int, seconds: float = 10.0, late_ms: float = LATE_NS / 1e6,
             phase(camp, "flood", d, healthy, ctl, "flood", n, seconds, **lim)
             phase(camp, "large", d, healthy, ctl, "large", 38, 60.0, **lim)
             phase(camp, "distinct", d, healthy, ctl, "distinct", max(1, n // 10), seconds, **lim)
+            phase(camp, "swarm", d, healthy, ctl, "swarm", min(100, max(2, n // 1000)), seconds, **lim)
             phase(camp, "garbage", d, healthy, ctl, "garbage", min(200, max(3, n // 100)), 60.0, **lim)
             phase(camp, "churn", d, healthy, ctl, "churn", min(1000, max(3, n // 100)), 120.0, **lim)
             camp.case("answers after", lambda: None if ctl.call("ping")["pong"] else "no pong")

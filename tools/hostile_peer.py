@@ -5,7 +5,8 @@
 Prints how many messages or connections it sent. MODE: flood (SUBSCRIBE ""
 as fast as it can), large (1 MiB subscriptions, one connection each),
 distinct (different 100-byte prefixes; flood and distinct stay connected for
-SECONDS, so what the daemon has not read yet keeps pressing), garbage (random bytes, a greeting
+SECONDS, so what the daemon has not read yet keeps pressing), swarm (N
+connections at once, each flooding for SECONDS), garbage (random bytes, a greeting
 then random bytes, a frame header claiming 2**60 bytes), churn (subscribers
 that connect, subscribe and leave).
 """
@@ -66,6 +67,21 @@ def main() -> None:
         while sent < n and time.monotonic() < end:
             s.send(b"\x01imud/" + rnd.randbytes(95))
             sent += 1
+    elif mode == "swarm":
+        # many peers at once: n connections, each flooding subscriptions (the gate reads each
+        # at its frame rate, so together they are n times one)
+        socks = []
+        for _ in range(n):
+            x = ctx.socket(zmq.XSUB)
+            x.sndhwm = 0
+            x.connect(endpoint)
+            socks.append(x)
+        while time.monotonic() < end:
+            for x in socks:
+                for _ in range(100):
+                    x.send(b"\x01imud/" + rnd.randbytes(10) if sent % 2 else b"\x01")
+                    sent += 1
+            time.sleep(0.01)
     elif mode == "garbage":
         for i in range(n):
             c = socket.create_connection((host, int(port)))
@@ -90,7 +106,7 @@ def main() -> None:
             s.poll(20)
             s.close(0)
             sent += 1
-    if mode in ("flood", "distinct"):
+    if mode in ("flood", "distinct", "swarm"):
         # stay connected for the whole phase: what the daemon has not read yet keeps
         # pressing on it (leaving at once would drop the peer's queue with the peer)
         time.sleep(max(0.0, end - time.monotonic()))

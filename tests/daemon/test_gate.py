@@ -183,3 +183,35 @@ def test_the_xpubs_ipc_path_is_private_and_removed(pub):
     assert stat.S_IMODE(os.stat(os.path.dirname(path)).st_mode) == 0o700
     pub.close()
     assert not os.path.exists(os.path.dirname(path))
+
+
+def test_many_flooding_peers_share_one_budget_and_each_gets_its_turn(monkeypatch):
+    monkeypatch.setattr(gate_mod, "ALL_FRAMES_PER_S", 2000)
+    ctx = zmq.Context()
+    p = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=1000, devices=["imu0"])
+    try:
+        peers = [raw_peer(p) for _ in range(8)]
+        for c in peers:
+            c.setblocking(False)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 1.5:
+            for c in peers:
+                try:
+                    c.send(frame(b"\x01nope") * 5000)
+                except BlockingIOError:
+                    pass
+            time.sleep(0.01)
+        elapsed = time.monotonic() - t0
+        n = p.gate.counters()
+        assert n["dropped"] <= 2000 * elapsed + 20 * gate_mod.RESUME_FRAMES + 8 * 2 * gate_mod.RESUME_FRAMES
+        assert n["dropped"] > 1000                  # read all the while, not stalled
+        # a well-behaved subscriber that comes now still gets its subscription through
+        with Subscriber(p.endpoint, topics=("imud/imu0/raw",)) as sub:
+            assert until(lambda: p.subscriptions == 1, timeout=10.0, pub=p)
+            p.rows("imu0", wire.RAW, np.zeros((1, 10)), 0, 1, 2)
+            assert sub.recv(2000) is not None
+        for c in peers:
+            c.close()
+    finally:
+        p.close()
+        ctx.destroy(0)
