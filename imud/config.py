@@ -364,7 +364,7 @@ class DaemonConfig:
     pub_gate: bool = setting(True, "on a tcp:// pub_endpoint without curve_data, peers connect "
                              "through the gate (imud/gate.py), which lets only the subscriptions "
                              "a subscriber needs reach the XPUB (docs/protocol.md, \"Limits\"); "
-                             "false: the XPUB listens itself (a trusted network; ~2-3 % of a "
+                             "false: the XPUB listens itself (a trusted network; ~0.5 % of a "
                              "core less at 350 samples/s)")
     bias_capture_time: float = setting(2.0, "rest time averaged by the bias_capture command", "s",
                                        lo=0.1, hi=600.0)

@@ -26,11 +26,16 @@ read from token buckets: ``FRAMES_PER_S`` a second per peer and
 67 % of a CPU and held rows up 110 ms with the per-peer bucket alone); a peer
 that sends faster is simply not read until the tokens refill (then it is read
 again with the others, in turn), and TCP flow control makes it wait: any
-number of floods cost the gate a bounded share of a CPU and no memory. A slow peer: at most ``OUT_LIMIT`` bytes wait here for it, then
-the gate stops reading its XPUB connection and the XPUB drops messages to
-that peer alone at its high-water mark, as it would without the gate.
-Connections: at most ``MAX_PEERS``, and ``MAX_PEERS_PER_HOST`` from one remote
-address (this host's own processes may use the rest); more are closed at once.
+number of floods cost the gate a bounded share of a CPU and no memory. A
+slow peer: at most ``OUT_LIMIT`` bytes wait here for it, then the gate stops
+reading its XPUB connection and the XPUB drops messages to that peer alone
+at its high-water mark, as it would without the gate. Connections: at most
+``MAX_PEERS``, and ``MAX_PEERS_PER_HOST`` from one remote address (this
+host's own processes may use the rest); more are closed at once.
+
+The rows' path, XPUB connection to peer, runs in :func:`pump` (jitted, no
+GIL) while nothing waits for that peer ("fast"); the thread's Python loop
+sees only the peers' frames, new connections, closes and slow peers.
 """
 
 from __future__ import annotations
@@ -39,13 +44,18 @@ import errno
 import fcntl
 import ipaddress
 import logging
+import math
 import os
-import select
 import socket
 import struct
 import tempfile
 import threading
 import time
+
+import numpy as np
+from numba import njit
+
+from imud.native import poll, read, write
 
 log = logging.getLogger("imud.gate")
 
@@ -61,8 +71,9 @@ _CHUNK = 1 << 16
 _GREETING = 64
 _SIGNATURE = 10
 _SIOCGIFADDR = 0x8915
-_IN, _OUT = select.EPOLLIN, select.EPOLLOUT
-_READABLE = select.EPOLLIN | select.EPOLLERR | select.EPOLLHUP   # recv tells which
+_IN, _OUT, _ERR, _HUP = 1, 4, 8, 16   # poll(2)'s POLLIN, POLLOUT, POLLERR, POLLHUP
+_READABLE = _IN | _ERR | _HUP         # recv tells which
+_EVENTS_KEEP = (1 << 48) - 1          # a struct pollfd word without its revents
 
 _CMD_PASS = {b"READY", b"PING", b"PONG", b"ERROR"}
 
@@ -120,9 +131,44 @@ class _Bucket:
         return (need - self.tokens) / self.rate - (now - self.t)
 
 
+@njit(cache=True, nogil=True)
+def pump(pfd, to, buf, res, timeout_ms):
+    """The gate's hot path, without the GIL (imud.native's libc calls).
+
+    ``pfd``: one struct pollfd per slot as an int64 word (fd | events << 32,
+    revents in the top 16 bits). Polls them; a readable XPUB connection in
+    fast mode (``to[k]``: its peer's fd, else -1) is read into ``buf`` and
+    written on to the peer, and the poll goes on. Returns to Python the slot k
+    of anything else: res = (0, revents) for an event, (1, read, written) when
+    the peer did not take all that was read; -1 when the poll timed out or
+    was interrupted. A Python thread's wake per row message cost the daemon
+    2-3 % of a CPU at 350 samples/s; this way a row passes without the GIL.
+    """
+    n = pfd.shape[0]
+    while True:
+        for k in range(n):
+            pfd[k] &= _EVENTS_KEEP
+        if poll(pfd.ctypes.data, n, timeout_ms) <= 0:
+            return -1
+        for k in range(n):
+            rev = (pfd[k] >> 48) & 0xFFFF
+            if rev == 0:
+                continue
+            got = 0
+            if to[k] >= 0 and rev == _IN:
+                got = read(pfd[k] & 0xFFFFFFFF, buf.ctypes.data, buf.shape[0])
+            if got <= 0:
+                res[0], res[1] = 0, rev
+                return k
+            sent = write(to[k], buf.ctypes.data, got)
+            if sent != got:
+                res[0], res[1], res[2] = 1, got, max(sent, 0)
+                return k
+
+
 class _Peer:
     __slots__ = ("sock", "inner", "host", "inbuf", "to_inner", "to_peer", "sent", "greeted", "greeted_n", "from_inner",
-                 "bucket", "throttled", "subs", "mask_peer", "mask_inner")
+                 "bucket", "throttled", "subs", "mask_peer", "mask_inner", "fast")
 
     def __init__(self, sock, inner, host, now):
         self.sock, self.inner, self.host = sock, inner, host
@@ -135,7 +181,8 @@ class _Peer:
         self.bucket = _Bucket(FRAMES_PER_S, 2 * RESUME_FRAMES, now)
         self.throttled = False                    # out of tokens: not read until RESUME_FRAMES
         self.subs: dict[bytes, float] = {}   # prefix -> when it last passed
-        self.mask_peer = self.mask_inner = 0
+        self.mask_peer = self.mask_inner = 0     # poll events wanted on each socket
+        self.fast = False                        # the pump passes the XPUB's bytes on itself
 
 
 class Gate:
@@ -172,10 +219,13 @@ class Gate:
         self._throttled: set[_Peer] = set()
         self.budget = _Bucket(ALL_FRAMES_PER_S, 20 * RESUME_FRAMES, time.monotonic())   # all peers
         self._turn = 0
-        self.ep = select.epoll()
-        self._fds: dict[int, tuple] = {}   # fd -> (peer, side) of the peers' sockets
-        self.ep.register(self.listener.fileno(), _IN)
-        self.ep.register(self._wake_r.fileno(), _IN)
+        # the pump's slots, rebuilt when a socket's wanted events change
+        self._slots: list = []
+        self._pfd = np.zeros(0, np.int64)
+        self._to = np.zeros(0, np.int64)
+        self._dirty = True
+        self._buf = np.empty(_CHUNK, np.uint8)
+        self._res = np.zeros(3, np.int64)
         self.thread = threading.Thread(target=self._run, name="imud-gate", daemon=True)
 
     def start(self) -> None:
@@ -191,7 +241,6 @@ class Gate:
             self.thread.join(2.0)
         for p in list(self.peers.values()):
             self._drop(p)
-        self.ep.close()
         for s in (self.listener, self._wake_r, self._wake_w):
             s.close()
 
@@ -201,19 +250,27 @@ class Gate:
     # ------------------------------------------------------------------ loop
     def _run(self) -> None:
         while not self._stop:
+            if self._dirty:
+                self._rebuild()
             timeout = self._throttle_wait()
-            for fd, mask in self.ep.poll(-1 if timeout is None else timeout):
-                got = self._fds.get(fd)
-                if got is not None:
-                    self._serve(got[0], got[1], mask)
-                elif fd == self.listener.fileno():
+            k = pump(self._pfd, self._to, self._buf, self._res,
+                     -1 if timeout is None else math.ceil(timeout * 1000))
+            if k >= 0:
+                what = self._slots[k]
+                if self._res[0] == 1:            # read, but the peer took only part
+                    peer = what[0]
+                    peer.to_peer += self._buf[self._res[2]:self._res[1]].tobytes()
+                    self._step(peer)
+                elif what == "listener":
                     self._accept()
-                elif fd == self._wake_r.fileno():
+                elif what == "wake":
                     self._wake_r.recv(64)
+                elif what[0].sock in self.peers:
+                    self._serve(what[0], what[1], int(self._res[1]))
             now = time.monotonic()
             if self._listen_again is not None and now >= self._listen_again:
                 self._listen_again = None
-                self.ep.register(self.listener.fileno(), _IN)
+                self._dirty = True
             if self._throttled and self.budget.refill(now) >= RESUME_FRAMES:
                 due = [p for p in self._throttled if p.bucket.refill(now) >= RESUME_FRAMES]
                 self._turn += 1                  # each in turn first: a swarm starves nobody
@@ -224,6 +281,30 @@ class Gate:
                     self._throttled.discard(peer)
                     peer.throttled = False
                     self._step(peer)
+
+    def _rebuild(self) -> None:
+        """The pump's slots: the listener (unless paused), the wake socket, and each
+        peer's sockets that wait for something."""
+        slots, words, to = [], [], []
+
+        def add(what, fd, events, dest=-1):
+            slots.append(what)
+            words.append((fd & 0xFFFFFFFF) | (events << 32))
+            to.append(dest)
+
+        if self._listen_again is None:
+            add("listener", self.listener.fileno(), _IN)
+        add("wake", self._wake_r.fileno(), _IN)
+        for peer in self.peers.values():
+            if peer.mask_peer:
+                add((peer, "peer"), peer.sock.fileno(), peer.mask_peer)
+            if peer.mask_inner:
+                add((peer, "inner"), peer.inner.fileno(), peer.mask_inner,
+                    peer.sock.fileno() if peer.fast else -1)
+        self._slots = slots
+        self._pfd = np.array(words, np.int64)
+        self._to = np.array(to, np.int64)
+        self._dirty = False
 
     def _throttle_wait(self) -> float | None:
         """Time until a throttled peer may be read again or accepting resumes (None: never)."""
@@ -247,8 +328,8 @@ class Gate:
                 return
             except OSError as exc:   # EMFILE and the like: no accepting for a second
                 log.warning("data socket: accept failed, pausing 1 s: %s", exc)
-                self.ep.unregister(self.listener.fileno())
                 self._listen_again = time.monotonic() + 1.0
+                self._dirty = True
                 return
             host = addr[0]
             if len(self.peers) >= MAX_PEERS or (self.per_host.get(host, 0) >= MAX_PEERS_PER_HOST
@@ -352,33 +433,17 @@ class Gate:
         want_inner = _OUT if peer.to_inner else 0
         if len(peer.to_peer) - peer.sent < OUT_LIMIT:
             want_inner |= _IN
-        peer.mask_peer = self._set(peer.sock, peer.mask_peer, want_peer, (peer, "peer"))
-        peer.mask_inner = self._set(peer.inner, peer.mask_inner, want_inner, (peer, "inner"))
-
-    def _set(self, sock, old: int, new: int, data) -> int:
-        if new != old:
-            fd = sock.fileno()
-            if old == 0:
-                self.ep.register(fd, new)
-                self._fds[fd] = data
-            elif new == 0:
-                self.ep.unregister(fd)
-                del self._fds[fd]
-            else:
-                self.ep.modify(fd, new)
-        return new
+        fast = want_inner == _IN and not want_peer & _OUT and peer.from_inner >= _GREETING
+        if (want_peer, want_inner, fast) != (peer.mask_peer, peer.mask_inner, peer.fast):
+            peer.mask_peer, peer.mask_inner, peer.fast = want_peer, want_inner, fast
+            self._dirty = True
 
     def _drop(self, peer: _Peer) -> None:
         if self.peers.pop(peer.sock, None) is None:
             return
         self._throttled.discard(peer)
-        for sock, mask in ((peer.sock, peer.mask_peer), (peer.inner, peer.mask_inner)):
-            if mask:
-                self._fds.pop(sock.fileno(), None)
-                try:
-                    self.ep.unregister(sock.fileno())
-                except OSError:
-                    pass
+        self._dirty = True
+        for sock in (peer.sock, peer.inner):
             sock.close()
         n = self.per_host.get(peer.host, 1) - 1
         if n > 0:

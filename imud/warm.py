@@ -33,6 +33,7 @@ from imud.core import kernel
 from imud.core.params import CoreParams
 from imud.core.pipeline import Core
 from imud.devices.fake import FakeDevice
+from imud.gate import pump as gate_pump
 from imud.errors import ImudError
 from imud.schema import N_IN
 
@@ -52,11 +53,17 @@ def _core(n_devices: int) -> None:
     Core(CoreParams(), 100.0).process(np.zeros((2, N_IN)))
 
 
-# (what, function of the number of devices): the daemon needs all three, replay the last
+def _gate(n_devices: int) -> None:
+    gate_pump(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(1, np.uint8),
+              np.zeros(3, np.int64), 0)   # no slots: the poll returns at once
+
+
+# (what, function of the number of devices): the daemon needs them all, replay the core
 STEPS = [
     ("consumer loop, rings, time base and core", warm_consumer),
     ("fake device", _fake_device),
     ("core as replay calls it", _core),
+    ("data socket gate", _gate),
 ]
 
 

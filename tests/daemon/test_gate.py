@@ -72,8 +72,8 @@ def test_only_the_topics_prefixes_pass_and_a_repeat_once_per_gap(pub):
     c.sendall(frame(b"\x01imud/imu0/") * 5 + frame(b"\x01imud/imu0/raw/longer") + frame(b"\x01nope")
               + frame(b"\x00imud/imu1/"))       # a cancel of what it never subscribed
     g = pub.gate
-    assert until(lambda: g.counters()["dropped"] == 7, pub=pub)
-    assert g.counters()["passed"] == 1 and pub.subscriptions == 1
+    assert until(lambda: g.counters()["dropped"] == 7 and pub.subscriptions == 1, pub=pub)
+    assert g.counters()["passed"] == 1
     time.sleep(gate_mod.REPEAT_GAP_S + 0.05)
     c.sendall(frame(b"\x01imud/imu0/"))         # asks for the last values again: passes
     assert until(lambda: pub.subscriptions == 2, pub=pub)
