@@ -219,6 +219,7 @@ class Gate:
         self._throttled: set[_Peer] = set()
         self.budget = _Bucket(ALL_FRAMES_PER_S, 20 * RESUME_FRAMES, time.monotonic())   # all peers
         self._turn = 0
+        self._current = None        # the peer being served (an unexpected error closes it)
         # the pump's slots, rebuilt when a socket's wanted events change
         self._slots: list = []
         self._pfd = np.zeros(0, np.int64)
@@ -250,37 +251,51 @@ class Gate:
     # ------------------------------------------------------------------ loop
     def _run(self) -> None:
         while not self._stop:
-            if self._dirty:
-                self._rebuild()
-            timeout = self._throttle_wait()
-            k = pump(self._pfd, self._to, self._buf, self._res,
-                     -1 if timeout is None else math.ceil(timeout * 1000))
-            if k >= 0:
-                what = self._slots[k]
-                if self._res[0] == 1:            # read, but the peer took only part
-                    peer = what[0]
-                    peer.to_peer += self._buf[self._res[2]:self._res[1]].tobytes()
-                    self._step(peer)
-                elif what == "listener":
-                    self._accept()
-                elif what == "wake":
-                    self._wake_r.recv(64)
-                elif what[0].sock in self.peers:
-                    self._serve(what[0], what[1], int(self._res[1]))
-            now = time.monotonic()
-            if self._listen_again is not None and now >= self._listen_again:
-                self._listen_again = None
+            try:
+                self._once()
+            except Exception:   # a fault of ours must not end the data socket: its peer goes
+                log.exception("data socket gate: unexpected error; closing that connection")
+                peer = self._current
+                if peer is not None:
+                    self._drop(peer)
                 self._dirty = True
-            if self._throttled and self.budget.refill(now) >= RESUME_FRAMES:
-                due = [p for p in self._throttled if p.bucket.refill(now) >= RESUME_FRAMES]
-                self._turn += 1                  # each in turn first: a swarm starves nobody
-                k = self._turn % max(1, len(due))
-                for peer in due[k:] + due[:k]:
-                    if self.budget.tokens < 1.0:
-                        break                    # the others wait for the next round untouched
-                    self._throttled.discard(peer)
-                    peer.throttled = False
-                    self._step(peer)
+
+    def _once(self) -> None:
+        """One poll and what it found; the throttled peers whose turn has come."""
+        self._current = None
+        if self._dirty:
+            self._rebuild()
+        timeout = self._throttle_wait()
+        k = pump(self._pfd, self._to, self._buf, self._res,
+                 -1 if timeout is None else math.ceil(timeout * 1000))
+        if k >= 0:
+            what = self._slots[k]
+            self._current = what[0] if isinstance(what, tuple) else None
+            if self._res[0] == 1:            # read, but the peer took only part
+                peer = what[0]
+                peer.to_peer += self._buf[self._res[2]:self._res[1]].tobytes()
+                self._step(peer)
+            elif what == "listener":
+                self._accept()
+            elif what == "wake":
+                self._wake_r.recv(64)
+            elif what[0].sock in self.peers:
+                self._serve(what[0], what[1], int(self._res[1]))
+        now = time.monotonic()
+        if self._listen_again is not None and now >= self._listen_again:
+            self._listen_again = None
+            self._dirty = True
+        if self._throttled and self.budget.refill(now) >= RESUME_FRAMES:
+            due = [p for p in self._throttled if p.bucket.refill(now) >= RESUME_FRAMES]
+            self._turn += 1                  # each in turn first: a swarm starves nobody
+            k = self._turn % max(1, len(due))
+            for peer in due[k:] + due[:k]:
+                if self.budget.tokens < 1.0:
+                    break                    # the others wait for the next round untouched
+                self._throttled.discard(peer)
+                peer.throttled = False
+                self._current = peer
+                self._step(peer)
 
     def _rebuild(self) -> None:
         """The pump's slots: the listener (unless paused), the wake socket, and each

@@ -215,3 +215,22 @@ def test_many_flooding_peers_share_one_budget_and_each_gets_its_turn(monkeypatch
     finally:
         p.close()
         ctx.destroy(0)
+
+
+def test_a_fault_of_the_gate_closes_that_connection_and_the_gate_goes_on(pub, monkeypatch):
+    real = gate_mod.Gate._subscription
+
+    def faulty(self, peer, subscribe, prefix, raw, now):
+        if prefix == b"imud/imu0/o":
+            raise RuntimeError("a bug")
+        return real(self, peer, subscribe, prefix, raw, now)
+
+    monkeypatch.setattr(gate_mod.Gate, "_subscription", faulty)
+    c = raw_peer(pub)
+    c.sendall(frame(b"\x01imud/imu0/o"))
+    assert closed_by_gate(c)
+    c.close()
+    with Subscriber(pub.endpoint, topics=("imud/imu0/raw",)) as sub:
+        assert until(lambda: pub.subscriptions == 1, pub=pub)
+        pub.rows("imu0", wire.RAW, np.zeros((1, 10)), 0, 1, 2)
+        assert sub.recv(2000) is not None
