@@ -44,7 +44,6 @@ import errno
 import fcntl
 import ipaddress
 import logging
-import math
 import os
 import socket
 import struct
@@ -55,7 +54,7 @@ import time
 import numpy as np
 from numba import njit
 
-from imud.native import poll, read, write
+from imud.native import now_ns, poll, read, write
 
 log = logging.getLogger("imud.gate")
 
@@ -132,7 +131,7 @@ class _Bucket:
 
 
 @njit(cache=True, nogil=True)
-def pump(pfd, to, buf, res, timeout_ms):
+def pump(pfd, to, buf, res, deadline_ns, ts):
     """The gate's hot path, without the GIL (imud.native's libc calls).
 
     ``pfd``: one struct pollfd per slot as an int64 word (fd | events << 32,
@@ -140,15 +139,23 @@ def pump(pfd, to, buf, res, timeout_ms):
     fast mode (``to[k]``: its peer's fd, else -1) is read into ``buf`` and
     written on to the peer, and the poll goes on. Returns to Python the slot k
     of anything else: res = (0, revents) for an event, (1, read, written) when
-    the peer did not take all that was read; -1 when the poll timed out or
-    was interrupted. A Python thread's wake per row message cost the daemon
-    2-3 % of a CPU at 350 samples/s; this way a row passes without the GIL.
+    the peer did not take all that was read; -1 at ``deadline_ns``
+    (CLOCK_MONOTONIC, time.monotonic_ns's; < 0: none) however busy the rows
+    keep it, or when the poll was interrupted. ``ts``: int64[2] scratch. A
+    Python thread's wake per row message cost the daemon 3 % of a CPU at 350
+    samples/s; this way a row passes without the GIL.
     """
     n = pfd.shape[0]
     while True:
         for k in range(n):
             pfd[k] &= _EVENTS_KEEP
-        if poll(pfd.ctypes.data, n, timeout_ms) <= 0:
+        wait_ms = -1
+        if deadline_ns >= 0:
+            left = deadline_ns - now_ns(ts)
+            if left <= 0:
+                return -1
+            wait_ms = (left + 999_999) // 1_000_000
+        if poll(pfd.ctypes.data, n, wait_ms) <= 0:
             return -1
         for k in range(n):
             rev = (pfd[k] >> 48) & 0xFFFF
@@ -227,6 +234,7 @@ class Gate:
         self._dirty = True
         self._buf = np.empty(_CHUNK, np.uint8)
         self._res = np.zeros(3, np.int64)
+        self._ts = np.zeros(2, np.int64)
         self.thread = threading.Thread(target=self._run, name="imud-gate", daemon=True)
 
     def start(self) -> None:
@@ -267,7 +275,7 @@ class Gate:
             self._rebuild()
         timeout = self._throttle_wait()
         k = pump(self._pfd, self._to, self._buf, self._res,
-                 -1 if timeout is None else math.ceil(timeout * 1000))
+                 -1 if timeout is None else time.monotonic_ns() + int(timeout * 1e9), self._ts)
         if k >= 0:
             what = self._slots[k]
             self._current = what[0] if isinstance(what, tuple) else None

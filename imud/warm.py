@@ -55,7 +55,7 @@ def _core(n_devices: int) -> None:
 
 def _gate(n_devices: int) -> None:
     gate_pump(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(1, np.uint8),
-              np.zeros(3, np.int64), 0)   # no slots: the poll returns at once
+              np.zeros(3, np.int64), np.int64(0), np.zeros(2, np.int64))   # past its deadline: returns at once
 
 
 # (what, function of the number of devices): the daemon needs them all, replay the core

@@ -121,20 +121,32 @@ def test_what_a_subscriber_does_not_send_closes_that_connection_only(pub, what, 
 
 
 def test_a_flood_is_read_at_the_frame_rate_and_held_in_tcp(pub):
+    """...while rows flow to another subscriber all the time (they keep the gate's
+    pump busy: a throttled peer must still be read again when its time comes)."""
+    healthy = Subscriber(pub.endpoint, topics=("imud/imu0/raw",))
+    assert until(lambda: pub.subscriptions == 1, pub=pub)
     c = raw_peer(pub)
     c.setblocking(False)
     burst = frame(b"\x01imud/") * 20000
-    sent, t0 = 0, time.monotonic()
+    sent, rows, t0 = 0, 0, time.monotonic()
     while time.monotonic() - t0 < 1.5:      # as much as TCP takes in 1.5 s
         try:
             sent += c.send(burst)
         except BlockingIOError:
-            time.sleep(0.01)
+            pass
+        pub.rows("imu0", wire.RAW, np.zeros((1, 10)), rows, 1, 2)
+        rows += 1
+        time.sleep(0.004)
     elapsed = time.monotonic() - t0
     n = pub.gate.counters()
     read = n["passed"] + n["dropped"]
     assert sent // 3 > 2 * read                 # far more sent than read: TCP holds the rest
-    assert read <= gate_mod.FRAMES_PER_S * (elapsed + 1.5)
+    assert 0.5 * gate_mod.FRAMES_PER_S * elapsed < read <= gate_mod.FRAMES_PER_S * (elapsed + 1.5)
+    got = 0
+    while healthy.recv(200) is not None:
+        got += 1
+    assert got == rows and healthy.lost == 0
+    healthy.close()
     assert n["throttled"] > 0 and n["passed"] <= 1 + elapsed / gate_mod.REPEAT_GAP_S + 2
     peer = next(iter(pub.gate.peers.values()))
     assert len(peer.inbuf) <= 2 * (1 << 16)     # what the gate holds for it stays bounded
