@@ -274,8 +274,9 @@ class Gate:
         if self._dirty:
             self._rebuild()
         timeout = self._throttle_wait()
-        k = pump(self._pfd, self._to, self._buf, self._res,
-                 -1 if timeout is None else time.monotonic_ns() + int(timeout * 1e9), self._ts)
+        # np.int64: one signature on 32-bit machines too, where numba types a small int as int32
+        deadline = np.int64(-1 if timeout is None else time.monotonic_ns() + int(timeout * 1e9))
+        k = pump(self._pfd, self._to, self._buf, self._res, deadline, self._ts)
         if k >= 0:
             what = self._slots[k]
             self._current = what[0] if isinstance(what, tuple) else None
