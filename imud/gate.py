@@ -54,7 +54,7 @@ import time
 import numpy as np
 from numba import njit
 
-from imud.native import now_ns, poll, read, write
+from imud.native import name_os_thread, now_ns, poll, read, write
 
 log = logging.getLogger("imud.gate")
 
@@ -258,6 +258,7 @@ class Gate:
 
     # ------------------------------------------------------------------ loop
     def _run(self) -> None:
+        name_os_thread("imud-gate")
         while not self._stop:
             try:
                 self._once()

@@ -80,6 +80,17 @@ read = types.ExternalFunction("read", _ssize(_i32, _u, _u))
 write = types.ExternalFunction("write", _ssize(_i32, _u, _u))
 
 
+PR_SET_NAME = 15   # prctl(2)
+
+
+def name_os_thread(name: str) -> None:
+    """Name the calling thread for top -H and /proc (Linux; 15 characters; else nothing)."""
+    try:
+        ctypes.CDLL(None).prctl(PR_SET_NAME, name.encode()[:15], 0, 0, 0)
+    except (OSError, AttributeError):
+        pass
+
+
 @intrinsic
 def fence(typingctx):
     """A sequentially consistent memory fence (LLVM ``fence seq_cst``).

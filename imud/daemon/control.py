@@ -26,7 +26,7 @@ import threading
 
 import zmq
 
-from imud.daemon.threads import name_os_thread
+from imud.native import name_os_thread
 from imud.security import apply_server
 from imud.settings import brief
 from imud.wire import encode_json

@@ -43,7 +43,7 @@ from imud.daemon import clock, commands
 from imud.daemon.control import ControlServer
 from imud.daemon.runner import DeviceRunner
 from imud.daemon import sdnotify
-from imud.daemon.threads import name_os_thread
+from imud.native import name_os_thread
 from imud.devices import make_device
 from imud.errors import ConfigError, ImudError
 from imud.io.recording import RecordingWriter

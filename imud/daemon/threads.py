@@ -1,25 +1,13 @@
-"""The daemon's OS threads: their names (top -H, /proc) and the CPU they run on."""
+"""The daemon's OS threads: the CPU they run on (their names: imud.native.name_os_thread)."""
 
 from __future__ import annotations
 
-import ctypes
 import logging
 import os
 
 from imud.errors import ConfigError
 
 log = logging.getLogger("imud.daemon")
-
-PR_SET_NAME = 15   # prctl(2)
-
-
-def name_os_thread(name: str) -> None:
-    """Name the calling thread for top -H and /proc (Linux; 15 characters; else nothing)."""
-    try:
-        ctypes.CDLL(None).prctl(PR_SET_NAME, name.encode()[:15], 0, 0, 0)
-    except (OSError, AttributeError):
-        pass
-
 
 def pin_to_cpu(cpu: int | None, where: str = "daemon.cpu") -> int | None:
     """Run every thread of this process, and those it starts later, on one CPU.
