@@ -191,7 +191,7 @@ def ensure_compiled(cfg, log, stop=None, notify=None) -> Report:
                  "(imud warm; 1-2 min on a 2-core x86 VM, several times that on a Raspberry "
                  "Pi; at install: docs/install-pi.md)", cache_description(), exc)
         t = time.perf_counter()
-        warm_in_child(n, stop, notify=notify)
+        warm_in_child(n, stop, notify=notify, log=log)
         report = warm(n)
         if report.compiled:
             log.warning("numba did not keep what imud warm compiled (is %s writable by this "
@@ -204,14 +204,21 @@ def ensure_compiled(cfg, log, stop=None, notify=None) -> Report:
     return report
 
 
-def warm_in_child(n_devices: int, stop=None, argv=None, notify=None) -> None:
+def warm_in_child(n_devices: int, stop=None, argv=None, notify=None, log=None) -> None:
     """``imud warm --devices N`` (or ``argv``) in a child process; its step lines go where
-    the daemon logs. While it runs, ``notify`` is sent systemd's EXTEND_TIMEOUT_USEC
+    the daemon logs (through ``log`` at info, so in the journal's format too; else to
+    stderr). While it runs, ``notify`` is sent systemd's EXTEND_TIMEOUT_USEC
     every EXTEND_EVERY_S (TimeoutStartSec is for a hung compile, not a slow one) and a
     STATUS= that says why."""
     argv = argv or [sys.executable, "-m", "imud", "warm", "--devices", str(n_devices)]
     t0 = time.monotonic()
-    child = subprocess.Popen(argv, stdout=sys.stderr)
+    child = subprocess.Popen(argv, stdout=sys.stderr if log is None else subprocess.PIPE,
+                             text=True)
+    reader = None
+    if log is not None:
+        reader = threading.Thread(target=lambda: [log.info("%s", line.rstrip()) for line in child.stdout],
+                                  name="imud-warm-log", daemon=True)
+        reader.start()
     stop = stop or threading.Event()
     extended = -EXTEND_EVERY_S
     try:
@@ -227,5 +234,7 @@ def warm_in_child(n_devices: int, stop=None, argv=None, notify=None) -> None:
         if child.poll() is None:
             child.kill()   # a compile holds the GIL: only a signal's default action ends it now
             child.wait()
+        if reader is not None:
+            reader.join(2.0)   # the child's last lines
     if code != 0:
         raise ImudError(f"compiling with `imud warm` failed (exit status {code})")

@@ -69,9 +69,9 @@ def test_ensure_compiled_warns_when_the_child_leaves_nothing_in_the_cache(one_st
                                                                           caplog):
     children, real = [], W.warm_in_child
 
-    def child(n, stop=None, argv=None, notify=None):   # a child that compiles nothing
+    def child(n, stop=None, argv=None, notify=None, log=None):   # a child that compiles nothing
         children.append(n)
-        real(n, stop, [sys.executable, "-c", "pass"])
+        real(n, stop, [sys.executable, "-c", "pass"], log=log)
 
     monkeypatch.setattr(W, "warm_in_child", child)
     cfg = type("Cfg", (), {"devices": [object(), object()]})()
@@ -146,3 +146,11 @@ def test_the_compiling_child_extends_systemds_start_timeout():
     extend, status = sent[0].split("\n")
     assert extend == f"EXTEND_TIMEOUT_USEC={int(W.EXTEND_BY_S * 1e6)}"
     assert status.startswith("STATUS=compiling (imud warm) for 0 s")
+
+
+def test_the_childs_lines_go_through_the_daemons_log(caplog):
+    """Under systemd the daemon's log lines carry the journal's priority; the child's must too."""
+    with caplog.at_level(logging.INFO, logger="test-child"):
+        W.warm_in_child(1, None, [sys.executable, "-c", "print('step one'); print('step two')"],
+                        log=logging.getLogger("test-child"))
+    assert [r.getMessage() for r in caplog.records if r.name == "test-child"] == ["step one", "step two"]

@@ -37,6 +37,9 @@ def test_notify_watchdog_and_journal_format(tmp_path, monkeypatch):
         sock.close()
         if d.proc.poll() is None:
             d.stop()
+    # with a cold numba cache (jitted code just edited) the daemon compiles first and asks
+    # systemd for time while it does (imud/warm.py): those come before READY
+    got = [m for m in got if not m.startswith("EXTEND_TIMEOUT_USEC=")]
     assert got[0] == "READY=1"
     assert 5 <= got.count("WATCHDOG=1") <= 40   # every 0.1 s while running
     assert got[-1] == "STOPPING=1"
