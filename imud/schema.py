@@ -50,8 +50,12 @@ OUT_DOC = {
     "fqz": ("1", "filter quaternion z"),
     "flags": ("bits", "FLAG_* bits below"),
 }
-OUT_COLS = list(OUT_DOC)
-OUT = {name: i for i, name in enumerate(OUT_COLS)}
+def _columns(doc: dict) -> tuple[list[str], dict[str, int]]:
+    """(names in order, name -> column index) of a column table NAME: (unit, meaning)."""
+    return list(doc), {name: i for i, name in enumerate(doc)}
+
+
+OUT_COLS, OUT = _columns(OUT_DOC)
 N_OUT = len(OUT_COLS)
 
 # Columns of the offline smoother (``imud replay --smooth``, imud/smoothing.py), after
@@ -68,8 +72,7 @@ SMOOTH_DOC = {
     "spos_n": ("m", "north"),
     "spos_u": ("m", "up"),
 }
-SMOOTH_COLS = list(SMOOTH_DOC)
-SMOOTH = {name: i for i, name in enumerate(SMOOTH_COLS)}
+SMOOTH_COLS, SMOOTH = _columns(SMOOTH_DOC)
 
 # Bits of the ``flags`` column.
 FLAG_BAD_VALUE = 1      # NaN/Inf (or beyond kernel ACC_LIMIT/GYR_LIMIT) in t, acc or gyr: sample skipped
@@ -101,6 +104,5 @@ SEG_DOC = {
     "disp_zv_z": ("m", ""),
     "path_zv": ("m", "path length after zero-velocity correction"),
 }
-SEG_COLS = list(SEG_DOC)
-SEG = {name: i for i, name in enumerate(SEG_COLS)}
+SEG_COLS, SEG = _columns(SEG_DOC)
 N_SEG = len(SEG_COLS)
