@@ -72,10 +72,13 @@ class Publisher:
         self.sock.sndhwm = sndhwm
         self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)
         self.sock.setsockopt(zmq.XPUB_MANUAL, 1)
-        # every topic this daemon can send (None: any, for a publisher of unknown devices)
-        self.topics = None if devices is None else \
+        # every prefix of every topic this daemon can send (None: any, for a publisher of
+        # unknown devices): the subscriptions worth applying, here and in the gate
+        topics = [] if devices is None else \
             [wire.topic(d, k) for d in devices for k in wire.KIND_NAMES if k != wire.HEARTBEAT] + \
             [wire.topic(wire.HEARTBEAT_DEVICE, wire.HEARTBEAT)]
+        self.prefixes = None if devices is None else \
+            {t[:k] for t in topics for k in range(len(t) + 1)}
         self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_SUBSCRIPTION)
         if curve is not None:
             apply_server(self.sock, curve)
@@ -90,9 +93,7 @@ class Publisher:
             self._ipc_dir, path = private_ipc_path()
             try:
                 self.sock.bind("ipc://" + path)
-                prefixes = None if self.topics is None else \
-                    {t[:k] for t in self.topics for k in range(len(t) + 1)}
-                self.gate = Gate(hp[0], 0 if hp[1] == "*" else int(hp[1]), path, prefixes)
+                self.gate = Gate(hp[0], 0 if hp[1] == "*" else int(hp[1]), path, self.prefixes)
             except (OSError, zmq.ZMQError) as exc:
                 self.close()
                 raise zmq.ZMQError(getattr(exc, "errno", None) or 0, str(exc)) from None
@@ -176,7 +177,7 @@ class Publisher:
                 break
             n += 1
             prefix = msg[1:]
-            if self.topics is not None and not any(t.startswith(prefix) for t in self.topics):
+            if self.prefixes is not None and prefix not in self.prefixes:
                 pass   # matches nothing this daemon sends: never into the trie
             elif msg[:1] == b"\x00":
                 self.sock.setsockopt(zmq.UNSUBSCRIBE, prefix)   # the last message's peer
