@@ -81,7 +81,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from imud.core.vqf import vqf_quat6d, vqf_quat9d, vqf_state, vqf_update
+from imud.core.vqf import vqf_heading, vqf_state, vqf_update
 from imud.rotation.arrays import (nlerp, quat_conj, quat_mul, quat_normalize, quat_rotate,
                                   shortest_arc)
 from imud.rotation.scalar import quat_integrate_gyr
@@ -97,9 +97,10 @@ def _vqf_pass(p, c, s, gyr, acc, mag, use_mag, dt, q):
     after the time step dt[i]; writes q (N, 4). (vqf_run steps by the nominal period.)"""
     for i in range(gyr.shape[0]):
         mx, my, mz = (mag[i, 0], mag[i, 1], mag[i, 2]) if use_mag else (0.0, 0.0, 0.0)
-        vqf_update(p, c, s, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
-                   mx, my, mz, use_mag, dt[i], False)
-        w, x, y, z = vqf_quat9d(s) if use_mag else vqf_quat6d(s)
+        w, x, y, z = vqf_update(p, c, s, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
+                                mx, my, mz, use_mag, dt[i], False)
+        if use_mag:
+            w, x, y, z = vqf_heading(s, w, x, y, z)
         q[i, 0], q[i, 1], q[i, 2], q[i, 3] = w, x, y, z
 
 

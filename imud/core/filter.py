@@ -64,7 +64,7 @@ from imud.core.madgwick import (from_enu, initial_from_acc, initial_from_acc_mag
 from imud.core.records import EST_VQF, FILTER_6D
 from imud.core.vec import get3, get4, put3, put4
 from imud.rotation.scalar import nlerp, quat_integrate_gyr, up_in_sensor
-from imud.core.vqf import vqf_quat6d, vqf_quat9d, vqf_update
+from imud.core.vqf import vqf_heading, vqf_update
 from imud.core.jit import INLINE, NJ
 
 # the hold ends once the tilt has changed this much since the start: the gyro's scale and
@@ -83,10 +83,9 @@ def uses_mag(p, mag, flags_no_mag):
 
 @njit(**NJ)
 def filter_start(p, s, vp, vc, vs, acc, gyr, mag, use_mag):
-    """The filter's first orientation, from the first good sample."""
+    """The filter's first orientation, from the first good sample: sensor -> ENU."""
     if p.estimator == EST_VQF:
-        vqf_step(s, vp, vc, vs, 0.0, acc, gyr, mag, use_mag, vc.gyr_ts)
-        return
+        return vqf_step(p, s, vp, vc, vs, 0.0, acc, gyr, mag, use_mag, vc.gyr_ts)
     if use_mag:
         qe = initial_from_acc_mag(acc, mag)
         s.mag_pending = 0
@@ -95,25 +94,30 @@ def filter_start(p, s, vp, vc, vs, acc, gyr, mag, use_mag):
         qe = initial_from_acc(acc)
         s.mag_pending = 1 if p.filter != FILTER_6D else 0
     put4(s.qf, from_enu(qe))
+    return to_enu(get4(s.qf))
 
 
 @njit(**INLINE)
 def filter_step(p, s, vp, vc, vs, t, acc, gyr, mag, use_mag, dt):
-    """One step of the running filter after a time step ``dt``."""
+    """One step of the running filter after a time step ``dt``: its orientation, sensor -> ENU."""
     if p.estimator == EST_VQF:
-        vqf_step(s, vp, vc, vs, t, acc, gyr, mag, use_mag, dt)
-    else:
-        madgwick_step(p, s, acc, gyr, mag, use_mag, dt)
+        return vqf_step(p, s, vp, vc, vs, t, acc, gyr, mag, use_mag, dt)
+    madgwick_step(p, s, acc, gyr, mag, use_mag, dt)
+    return to_enu(get4(s.qf))
 
 
 @njit(**INLINE)
-def vqf_step(s, vp, vc, vs, t, acc, gyr, mag, use_mag, dt):
-    """One VQF update (gyro, accelerometer, magnetometer when it has a reading)."""
+def vqf_step(p, s, vp, vc, vs, t, acc, gyr, mag, use_mag, dt):
+    """One VQF update (gyro, accelerometer, magnetometer when it has a reading): its 9D
+    orientation (6D with ``filter: 6d``), sensor -> ENU, from the update's own 6D product."""
     if use_mag:
         s.n_mag_updates += 1
     at_rest = s.moving == 0 and vs.rest_detected   # imud's machine and VQF's own both say rest
-    vqf_update(vp, vc, vs, gyr[0], gyr[1], gyr[2], acc[0], acc[1], acc[2], mag[0], mag[1], mag[2],
-               use_mag, dt, at_rest)
+    w, x, y, z = vqf_update(vp, vc, vs, gyr[0], gyr[1], gyr[2], acc[0], acc[1], acc[2],
+                            mag[0], mag[1], mag[2], use_mag, dt, at_rest)
+    if p.filter == FILTER_6D:
+        return w, x, y, z
+    return vqf_heading(vs, w, x, y, z)
 
 
 @njit(**NJ)
@@ -131,14 +135,6 @@ def madgwick_step(p, s, acc, gyr, mag, use_mag, dt):
     else:
         qf = update_imu(qf, gyr, acc, p.beta, dt)
     put4(s.qf, qf)
-
-
-@njit(**INLINE)
-def filter_enu(p, s, vs):
-    """The filter's orientation, sensor -> ENU."""
-    if p.estimator == EST_VQF:
-        return vqf_quat6d(vs) if p.filter == FILTER_6D else vqf_quat9d(vs)
-    return to_enu(get4(s.qf))
 
 
 @njit(**INLINE)

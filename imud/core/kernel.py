@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 
 from imud import schema as L
-from imud.core.filter import filter_enu, filter_start, filter_step, motion_attitude, uses_mag
+from imud.core.filter import filter_start, filter_step, motion_attitude, uses_mag
 from imud.core.integration import integrate, integration_acc
 from imud.core.motion import (filter_in_motion, motion_end, motion_start, motion_step,
                               velocity_guard)
@@ -68,15 +68,14 @@ def process_block(block, out, segs, p, c, cal, s, wv, ws, zvb, vp, vc, vs):
         dt = 0.0
         if first:
             start(c, s)
-            filter_start(p, s, vp, vc, vs, acc, gyr, mag, use_mag)
+            fq = filter_start(p, s, vp, vc, vs, acc, gyr, mag, use_mag)
         else:
             dt = time_step(c, s, t)
             if dt < 0.0:
                 emit_held(out, i, t, flags | L.FLAG_BAD_DT, s)
                 continue
-            filter_step(p, s, vp, vc, vs, t, acc, gyr, mag, use_mag, dt)
+            fq = filter_step(p, s, vp, vc, vs, t, acc, gyr, mag, use_mag, dt)
         t_prev, s.t_ref = s.t_ref, t
-        fq = filter_enu(p, s, vs)
         fa = motion_attitude(p, s, vs, t, dt, gyr, fq)
         gyr_norm = math.sqrt(gyr[0] * gyr[0] + gyr[1] * gyr[1] + gyr[2] * gyr[2]) if p.rest_gyr > 0.0 else 0.0
         integrating = False

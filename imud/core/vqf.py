@@ -38,7 +38,8 @@ import math
 import numpy as np
 from numba import njit
 
-from imud.rotation.scalar import quat_exp_gyr, quat_mul, quat_renormalize, quat_rotate
+from imud.rotation.scalar import (quat_exp_gyr, quat_mul, quat_renormalize, quat_rotate,
+                                  quat_to_matrix)
 from imud.core.vqf_params import VQF_STATE
 from imud.core.jit import INLINE, NJ
 
@@ -148,8 +149,8 @@ def vqf_quat6d(s):
 
 
 @njit(**INLINE)
-def _heading(s, w, x, y, z):
-    """qz(delta) (x) q: a 6D quaternion in the ENU frame E."""
+def vqf_heading(s, w, x, y, z):
+    """qz(delta) (x) q: a 6D quaternion in the ENU frame E (9D from 6D)."""
     ch, sh = s.delta_half[0], s.delta_half[1]
     return ch * w - sh * z, ch * x - sh * y, ch * y + sh * x, ch * z + sh * w
 
@@ -158,7 +159,7 @@ def _heading(s, w, x, y, z):
 def vqf_quat9d(s):
     """9D orientation S -> E (ENU): qz(delta) (x) 6D."""
     w, x, y, z = vqf_quat6d(s)
-    return _heading(s, w, x, y, z)
+    return vqf_heading(s, w, x, y, z)
 
 
 @njit(**NJ)
@@ -314,12 +315,11 @@ def _inclination(c, s, ax, ay, az, at_rest):
 
 
 @njit(**INLINE)
-def _rot6d(s):
-    """R(6D), S -> E_i, as a row-major 9-tuple."""
-    w, x, y, z = vqf_quat6d(s)
-    return (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y),
-            2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x),
-            2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))
+def _rot_of(q):
+    """R(q) as a row-major 9-tuple (quat_to_matrix's rows, flattened); of the 6D quaternion,
+    S -> E_i."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = quat_to_matrix(q)
+    return r00, r01, r02, r10, r11, r12, r20, r21, r22
 
 
 @njit(**INLINE)
@@ -463,17 +463,20 @@ def vqf_update_acc(p, c, s, ax, ay, az, at_rest=False):
     specific force is gravity itself and the inclination low-pass may be short
     (tau_acc_rest, when > 0): it converges in a fraction of a second instead
     of tau_acc, e.g. after a motion whose accelerations pulled it. Returns
-    R(6D) after the step (row-major 9-tuple) for the mag step to reuse.
+    the 6D quaternion and R(6D) after the step (row-major 9-tuple), for the
+    mag step and the caller to reuse.
     """
     if ax == 0.0 and ay == 0.0 and az == 0.0:
-        return _rot6d(s)
+        q6 = vqf_quat6d(s)
+        return q6, _rot_of(q6)
     if p.rest_bias_est:
         _rest_acc(p, c, s, ax, ay, az)
     ex, ey = _inclination(c, s, ax, ay, az, at_rest and p.tau_acc_rest > 0.0)
-    r = _rot6d(s)
+    q6 = vqf_quat6d(s)
+    r = _rot_of(q6)
     if p.motion_bias_est or p.rest_bias_est:
         _bias_step(p, c, s, r, ex, ey)
-    return r
+    return q6, r
 
 
 # --- magnetometer: disturbance detection, heading correction ------------------
@@ -602,7 +605,7 @@ def vqf_update_mag(p, c, s, mx, my, mz):
     (ENU: x east, y north); delta, the heading offset of E_i, follows it by a
     first-order filter with the gain of ``_heading_gain``. Inclination is untouched.
     """
-    _mag_step(p, c, s, _rot6d(s), mx, my, mz)
+    _mag_step(p, c, s, _rot_of(vqf_quat6d(s)), mx, my, mz)
 
 
 # --- one sample, many samples -------------------------------------------------
@@ -613,15 +616,19 @@ def vqf_update(p, c, s, gx, gy, gz, ax, ay, az, mx, my, mz, has_mag, dt, at_rest
     gyro, acc (``at_rest``: vqf_update_acc), then mag step.
 
     A sensor whose values are not all finite is skipped; mag only with ``has_mag``.
+    Returns the 6D quaternion after the sample (the mag step turns only the heading
+    offset, so with ``vqf_heading`` it gives 9D too) without computing it again.
     """
     if _finite3(gx, gy, gz):
         vqf_update_gyr(p, c, s, gx, gy, gz, dt)
     if _finite3(ax, ay, az):
-        r = vqf_update_acc(p, c, s, ax, ay, az, at_rest)
+        q6, r = vqf_update_acc(p, c, s, ax, ay, az, at_rest)
     else:
-        r = _rot6d(s)
+        q6 = vqf_quat6d(s)
+        r = _rot_of(q6)
     if has_mag and _finite3(mx, my, mz):
         _mag_step(p, c, s, r, mx, my, mz)
+    return q6
 
 
 @njit(**NJ)
@@ -634,12 +641,11 @@ def vqf_batch(p, c, s, gyr, acc, mag, q6, q9, delta, bias, sigma, rest, mag_dist
     use_mag = mag.shape[0] > 0
     for i in range(gyr.shape[0]):
         mx, my, mz = (mag[i, 0], mag[i, 1], mag[i, 2]) if use_mag else (0.0, 0.0, 0.0)
-        vqf_update(p, c, s, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2], mx, my, mz, use_mag,
-                   c.gyr_ts)
-        w, x, y, z = vqf_quat6d(s)
+        w, x, y, z = vqf_update(p, c, s, gyr[i, 0], gyr[i, 1], gyr[i, 2], acc[i, 0], acc[i, 1], acc[i, 2],
+                                mx, my, mz, use_mag, c.gyr_ts)
         q6[i, 0], q6[i, 1], q6[i, 2], q6[i, 3] = w, x, y, z
         if use_mag:
-            q9[i, 0], q9[i, 1], q9[i, 2], q9[i, 3] = _heading(s, w, x, y, z)
+            q9[i, 0], q9[i, 1], q9[i, 2], q9[i, 3] = vqf_heading(s, w, x, y, z)
             delta[i] = s.delta
             mag_dist[i] = s.mag_dist_detected
         bias[i, 0], bias[i, 1], bias[i, 2] = s.bias[0], s.bias[1], s.bias[2]
