@@ -93,11 +93,17 @@ def run(args) -> int:
     if vqf is None:
         print(f"imud evaluate: {VQF_MISSING}", file=sys.stderr)
     thesis = load_config(None, {"preset": "thesis"}).core
-    anchors = []
-    for i, s in enumerate(data, 1):
-        meter = Progress(show, f"imud evaluate anchors [{i}/{len(data)}] {s.name}", len(s))
-        anchors.append(trial_anchors(s, thesis, trials, vqf, meter))
-        meter.done()
+    reuse = any(cfg.core == thesis for _, cfg in plan)   # a mode runs the anchors' thesis parameters
+    anchors = [None] * len(data)
+
+    def anchors_of(i: int):
+        """The anchors of trial i, computed at the first mode that needs them."""
+        if anchors[i] is None:
+            s = data[i]
+            meter = Progress(show, f"imud evaluate anchors [{i + 1}/{len(data)}] {s.name}", len(s))
+            anchors[i] = trial_anchors(s, thesis, trials, vqf, meter, smooth=reuse)
+            meter.done()
+        return anchors[i]
     n_samples = n_starts = 0
     report = Report()
     for label, cfg in plan:
@@ -106,13 +112,18 @@ def run(args) -> int:
         sensor = core_cfg.frame == "sensor"
         results, comps = [], []
         for i, s in enumerate(data, 1):
-            meter = Progress(show, f"imud evaluate {label} [{i}/{len(data)}] {s.name}", len(s))
-            run_ = replay(s, core_cfg, meter, smooth=True)
-            meter.done()
+            ta = anchors_of(i - 1)
+            if core_cfg == thesis and ta.thesis_run is not None:
+                # the anchors ran these parameters on this trial already; handed over, not kept
+                run_, ta.thesis_run = ta.thesis_run, None
+            else:
+                meter = Progress(show, f"imud evaluate {label} [{i}/{len(data)}] {s.name}", len(s))
+                run_ = replay(s, core_cfg, meter, smooth=True)
+                meter.done()
             r = evaluate_trial(s.name, run_.out, len(run_.segs), run_.bad_samples, s.truth, s.rate_hz, sensor,
                                trials, smooth=run_.smooth)
             results.append(r)
-            comps.append(comparison(s, core_cfg, run_.out, r, anchors[i - 1]))
+            comps.append(comparison(s, core_cfg, run_.out, r, ta))
             n_samples += len(s)
             if args.json:
                 entry = report.trial(s.name, r.trial, r.groups, s.rate_hz, s.truth, s.data[:, IN_T])

@@ -61,7 +61,7 @@ from imud.evaluation.deadreckoning import (HORIZONS_S, DeadReckoningResult, move
 from imud.evaluation.orientation import orientation_rmse
 from imud.evaluation.report import estimator
 from imud.io.samples import Samples
-from imud.replay import replay
+from imud.replay import CoreRun, replay
 from imud.rotation.arrays import quat_rotate
 from imud.schema import IN_ACC, IN_GYR, IN_MAG, IN_T, OUT
 
@@ -135,19 +135,23 @@ class Anchor:
 class TrialAnchors:
     name: str
     anchors: dict = field(default_factory=dict)   # key (VQF9, ...) -> Anchor
+    thesis_run: CoreRun | None = None             # the thesis preset's replay, for a thesis mode to reuse
 
 
 def madgwick_name(params: CoreParams) -> str:
     return f"Madgwick gain {params.beta:g}, filter {params.filter} (imud's fq of a thesis preset run)"
 
 
-def trial_anchors(samples: Samples, thesis: CoreParams, trials: dict, vqf=None, progress=None) -> TrialAnchors:
-    """Every anchor of one BROAD trial; ``thesis``: the thesis preset's core parameters."""
+def trial_anchors(samples: Samples, thesis: CoreParams, trials: dict, vqf=None, progress=None,
+                  smooth: bool = False) -> TrialAnchors:
+    """Every anchor of one BROAD trial; ``thesis``: the thesis preset's core parameters;
+    ``smooth``: the thesis run with the smoother's columns too, kept as ``thesis_run`` for a
+    mode with the same parameters to take instead of replaying the trial again."""
     truth = samples.truth
     opt_q, opt_p, movement = truth["opt_quat"], truth["opt_pos"], truth["movement"]
     rate, t, acc = samples.rate_hz, samples.data[:, IN_T], samples.data[:, IN_ACC]
-    res = TrialAnchors(samples.name)
-    run_ = replay(samples, thesis, progress)
+    run_ = replay(samples, thesis, progress, smooth=smooth)
+    res = TrialAnchors(samples.name, thesis_run=run_ if smooth else None)
     th = evaluate_trial(samples.name, run_.out, len(run_.segs), run_.bad_samples, truth, rate,
                         thesis.frame == "sensor", trials)
     res.anchors[THESIS] = Anchor("thesis preset", run_.out[:, [OUT[c] for c in Q_COLS]], th.quat, th.dr)

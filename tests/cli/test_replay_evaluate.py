@@ -112,3 +112,34 @@ def test_replay_recording_one_output_per_device(tmp_path):
         assert cols == OUT_COLS and len(out) == n
         assert (tmp_path / f"walk.{name}.segments.csv").exists()
     assert "2 device(s), 700 samples" in proc.stderr.strip().splitlines()[-1]
+
+
+def test_evaluate_replays_each_trial_once_per_set_of_parameters(monkeypatch, capsys):
+    """--mode both: the thesis mode takes the anchors' run of the thesis preset, so each trial
+    is replayed once with each set of parameters (each preset, and its 6D counterpart), not
+    the thesis preset twice."""
+    import dataclasses
+
+    import imud.cli.evaluate as cli_evaluate
+    import imud.evaluation.anchors as anchors
+    from imud.cli import main
+    from imud.config import load_config
+
+    presets = {}
+    for name in ("thesis", "default"):
+        core = load_config(None, {"preset": name}).core
+        presets[name], presets[f"{name} 6d"] = core, dataclasses.replace(core, filter="6d")
+    calls = []
+
+    def counted(real):
+        def replay(samples, params, *args, **kw):
+            calls.append(next(name for name, p in presets.items() if p == params))
+            return real(samples, params, *args, **kw)
+        return replay
+
+    monkeypatch.setattr(anchors, "replay", counted(anchors.replay))
+    monkeypatch.setattr(cli_evaluate, "replay", counted(cli_evaluate.replay))
+    assert main(["evaluate", str(TRIAL), "--mode", "both"]) == 0
+    out = capsys.readouterr().out
+    assert sorted(calls) == ["default", "default 6d", "thesis", "thesis 6d"]
+    assert "== mode thesis" in out and "== mode default" in out
