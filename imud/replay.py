@@ -8,7 +8,7 @@ With ``smooth`` the offline smoother (imud/smoothing.py, non-causal) runs over
 the whole run afterwards, on the calibrated samples the core saw.
 
 A recording the daemon started mid-session carries each core's state at its
-first sample (``Samples.start``, imud.core.pipeline.Core.export_state); a
+first sample (``Samples.start``, imud.io.core_state); a
 replay started from it gives the states the daemon had, one from a fresh
 core does not (it first has to find rest, gravity and offsets again).
 :func:`start_of` decides which to do.
@@ -29,6 +29,7 @@ from imud.core.kernel import calibrate_block
 from imud.core.params import CORE_PRESETS, CoreParams
 from imud.core.pipeline import Core
 from imud.errors import ConfigError, UsageError
+from imud.io.core_state import import_core_state
 from imud.io.readers import read_samples
 from imud.io.samples import Samples
 from imud.schema import (FLAG_BAD_DT, FLAG_BAD_VALUE, IN_ACC, IN_GYR, IN_MAG, IN_T, N_IN, N_OUT,
@@ -72,14 +73,14 @@ def new_core(params: CoreParams, rate_hz: float, start: dict | None = None) -> C
     """A core with ``params`` and the calibration they name, from the saved state ``start``."""
     core = Core(params, rate_hz, calibration_for(params))
     if start is not None:
-        core.import_state(start)
+        import_core_state(core, start)
     return core
 
 
 def replay(samples: Samples, params: CoreParams, progress: Callable[[int], None] | None = None,
            block: int = BLOCK, start: dict | None = None, smooth: bool = False) -> CoreRun:
     """Every sample of ``samples`` through a new core with ``params``; ``progress(done)`` per block.
-    ``start``: a saved core state (Core.export_state) to begin from instead of a fresh one;
+    ``start``: a saved core state (imud.io.core_state) to begin from instead of a fresh one;
     ``smooth``: the offline smoother's columns too (``CoreRun.smooth``)."""
     t0 = time.perf_counter()
     n = len(samples)

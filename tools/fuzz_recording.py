@@ -57,7 +57,7 @@ HEADER_BAD = {   # values of the header itself, not of a device
     "clock": ["abc", [1], {"utc_offset_ns": 1e300}, {"utc_offset_ns": 10 ** 30}, {"utc_offset_ns": True}],
     "created_unix_ns": [1.5, "x", 10 ** 40, None],
 }
-FORGED_STATES = [   # pass the header check; Core.import_state must refuse them cleanly
+FORGED_STATES = [   # pass the header check; import_core_state must refuse them cleanly
     {}, {"format": 1}, {"format": 1, "arrays": []}, {"format": 1, "rate_hz": 100.0, "arrays": {"calib": 3}},
     {"format": 1, "rate_hz": 100.0, "arrays": {"state": {"dtype": "<f8", "shape": "x", "data": 5}}},
     {"format": 1, "rate_hz": 250.0, "params": {"n": "many"}, "arrays": {}},

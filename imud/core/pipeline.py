@@ -16,10 +16,7 @@ them again.
 
 from __future__ import annotations
 
-import base64
-import dataclasses
 import math
-import zlib
 from typing import NamedTuple
 
 import numpy as np
@@ -197,64 +194,28 @@ class Core:
         a.zv_buffer[:] = 0.0
         vqf_reset(a.vqf_params[0], a.vqf_coeffs[0], a.vqf_state[0])
 
-    def get_state(self) -> dict[str, np.ndarray]:
-        """A copy of the whole state: the STATE record, the two buffers and VQF's state."""
+    def get_state(self, calibration: bool = False) -> dict[str, np.ndarray]:
+        """A copy of the whole state: the STATE record, the two buffers and VQF's state;
+        with ``calibration``, the calibration as applied too ("calib": with a gyro bias
+        captured at run time), as a recording saves it (imud.io.core_state)."""
         a = self._arrays
-        return {name: getattr(a, name).copy() for name in STATE_ARRAYS}
+        names = ("calib", *STATE_ARRAYS) if calibration else STATE_ARRAYS
+        return {name: _exact_copy(getattr(a, name)) for name in names}
 
     def set_state(self, saved: dict) -> None:
-        """Restore a ``get_state`` copy in place (same parameters n and zv_buffer)."""
+        """Restore a ``get_state`` copy in place (same parameters n and zv_buffer); all or
+        nothing: ConfigError naming the first array that does not fit, before any is written."""
         a = self._arrays
-        for name in STATE_ARRAYS:
+        names = (*(("calib",) if "calib" in saved else ()), *STATE_ARRAYS)
+        for name in names:
+            if name not in saved:
+                raise ConfigError(f"core state: {name} is missing")
             src, dst = np.asarray(saved[name]), getattr(a, name)
             if src.dtype != dst.dtype or src.shape != dst.shape:
                 raise ConfigError(f"core state: {name} has {src.dtype} {src.shape}, this core "
                                   f"needs {dst.dtype} {dst.shape}")
-        for name in STATE_ARRAYS:
+        for name in names:
             getattr(a, name)[...] = saved[name]
-
-    # the arrays a saved state carries: the whole state (get_state's), and the calibration as
-    # applied (with a gyro bias captured at run time); the rest follows from the parameters
-    SAVED = ("calib", *STATE_ARRAYS)
-
-    def export_state(self) -> dict:
-        """The whole state, the calibration as applied and the parameters, as plain JSON-able
-        values (each array's dtype, shape and bytes, deflated, in base64: the buffers are
-        mostly empty): what a recording started
-        mid-session carries so that its replay starts where the live core was."""
-        a = self._arrays
-        return {"format": 1, "rate_hz": self.rate_hz, "params": dataclasses.asdict(self._params),
-                "arrays": {name: {"dtype": np.lib.format.dtype_to_descr(getattr(a, name).dtype),
-                                  "shape": list(getattr(a, name).shape),
-                                  "data": _pack(getattr(a, name))}
-                           for name in self.SAVED}}
-
-    def import_state(self, saved: dict) -> None:
-        """Take an ``export_state`` of a core with the same parameters (n, zv_buffer) and
-        rate, in place; ConfigError naming what does not fit (nothing changed then)."""
-        if not isinstance(saved, dict) or saved.get("format") != 1 or \
-                not isinstance(saved.get("arrays"), dict):
-            raise ConfigError("core state: not a saved core state (format 1)")
-        if saved.get("rate_hz") != self.rate_hz:
-            raise ConfigError(f"core state: saved at {str(saved.get('rate_hz'))[:40]} Hz, this "
-                              f"core runs at {self.rate_hz} Hz")
-        new = {}
-        for name in self.SAVED:
-            dst, src = getattr(self._arrays, name), saved["arrays"].get(name)
-            src = src if isinstance(src, dict) else {}   # a forged file: named below
-            descr = np.lib.format.dtype_to_descr(dst.dtype)
-            if _plain(src.get("dtype")) != _plain(descr) or src.get("shape") != list(dst.shape):
-                raise ConfigError(f"core state: {name} was saved as {str(src.get('shape'))[:40]} "
-                                  f"by another layout; this core's is {list(dst.shape)} (another "
-                                  "imud version or other parameters)")
-            try:
-                # inflated at most to the array's size: a forged deflate bomb stops there
-                raw = zlib.decompressobj().decompress(base64.b64decode(src["data"]), dst.nbytes + 1)
-                new[name] = np.frombuffer(raw, dst.dtype).reshape(dst.shape)
-            except (KeyError, ValueError, TypeError, zlib.error) as exc:
-                raise ConfigError(f"core state: {name}: unreadable ({str(exc)[:80]})") from None
-        for name, value in new.items():
-            getattr(self._arrays, name)[...] = value
 
     def set_runtime_gyro_bias(self, bias) -> None:
         """A gyro bias (3,) rad/s measured while running, subtracted before the
@@ -308,15 +269,10 @@ class Core:
         }
 
 
-def _pack(a: np.ndarray) -> str:
-    return base64.b64encode(zlib.compress(a.tobytes(), 6)).decode()
-
-
-def _plain(descr):
-    """A dtype description as JSON gives it back (tuples become lists)."""
-    if isinstance(descr, (list, tuple)):
-        return [_plain(d) for d in descr]
-    return descr
+def _exact_copy(a: np.ndarray) -> np.ndarray:
+    """A copy byte for byte: numpy's copy of a record leaves the padding between its fields
+    undefined, and a saved state should be the same bytes each time it is taken."""
+    return np.frombuffer(bytearray(a.tobytes()), a.dtype).reshape(a.shape)
 
 
 def _gravity_ref(calibration) -> float | None:

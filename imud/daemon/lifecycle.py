@@ -46,6 +46,7 @@ from imud.daemon import sdnotify
 from imud.native import name_os_thread
 from imud.devices import make_device
 from imud.errors import ConfigError, ImudError
+from imud.io.core_state import export_core_state
 from imud.io.recording import RecordingWriter
 from imud.publisher import Publisher
 from imud.ring import Block, Wake
@@ -392,7 +393,7 @@ class Daemon:
             raise ImudError(f"already recording to {self.record_path}")
         # each device's core as it is now, between two blocks: the first recorded sample is
         # the next it takes, so a replay from this state gives the live states (docs/recording.md)
-        infos = {r.name: {**dataclasses.asdict(r.info), "core_start": r.core.export_state()}
+        infos = {r.name: {**dataclasses.asdict(r.info), "core_start": export_core_state(r.core)}
                  for r in self.runners}
         self.clock = clock.measure()
         try:

@@ -481,7 +481,7 @@ def check_header(header: dict, where: str) -> list[dict]:
         if info.get("t_clock", "device") not in ("host", "device"):
             raise bad(f"device {name}: t_clock {brief(info['t_clock'])}, expected 'host' or 'device'")
         if info.get("core_start") is not None and not isinstance(info["core_start"], dict):
-            # its content is Core.import_state's to check: imud replay names what does not fit
+            # its content is imud.io.core_state's to check: imud replay names what does not fit
             raise bad(f"device {name}: core_start must be a saved core state, got "
                       f"{brief(info['core_start'])}")
     return infos

@@ -83,7 +83,7 @@ def test_a_forged_clock_mapping_is_a_one_line_error(tmp_path, clock):
 
 
 def test_a_forged_core_start_replays_from_a_fresh_core(tmp_path, capsys):
-    """A core_start that passes the header check but not Core.import_state: imud replay
+    """A core_start that passes the header check but not imud.io.core_state.import_core_state: imud replay
     says so in one line and replays from a fresh core (issue 13's saved state, issue 18's rule)."""
     from imud.cli import main
 
