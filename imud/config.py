@@ -482,6 +482,22 @@ def load_yaml(text: str) -> Any:
     return yaml.load(text, Loader=StrictLoader)
 
 
+def assignments(items, option: str, sep: str = "=") -> dict:
+    """Settings from command-line items ``KEY=VALUE`` (``sep`` between), each value read as
+    YAML (0.3, true, acc), for overrides on top of a configuration; ConfigError names a
+    malformed item. Whether the keys are settings is the configuration's check."""
+    out = {}
+    for item in items:
+        key, eq, value = item.partition(sep)
+        if not eq or not key.strip():
+            raise ConfigError(f"{option}: expected KEY{sep}VALUE, got {item!r}")
+        try:
+            out[key.strip()] = load_yaml(value)
+        except (yaml.YAMLError, ConfigError) as exc:
+            raise ConfigError(f"{option}: {key.strip()}: not a value ({str(exc).splitlines()[0][:80]})") from None
+    return out
+
+
 def read_text(path: str | Path, what: str = "", max_bytes: int = MAX_FILE_BYTES) -> str:
     """The UTF-8 text of a regular file of at most ``max_bytes``, or a one-line ConfigError.
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from conftest import REPO, imud
 
-from imud.config import load_config
+from imud.config import assignments, load_config
 from imud.daemon import Daemon
 from imud.errors import ConfigError
 
@@ -91,3 +91,17 @@ def test_run_without_a_configuration_names_the_fake_one():
 def test_the_shipped_default_names_its_fake_device():
     cfg = load_config(REPO / "config" / "imud.yaml")
     assert [(d.name, d.kind) for d in cfg.devices] == [("imu0", "fake")]
+
+
+def test_command_line_assignments_are_yaml_values_and_bad_ones_are_named():
+    """``--set KEY=VALUE`` of the tools (soak, rest_agreement, loto's KEY:VALUE): the values
+    by the configuration file's strict YAML rules, the keys checked by load_config."""
+    assert assignments(["rest_gyr=0.3", "filter= 6d", "rest_velocity=true"], "--set") == \
+        {"rest_gyr": 0.3, "filter": "6d", "rest_velocity": True}
+    assert assignments(["beta:0.05"], "CHANGE", sep=":") == {"beta": 0.05}
+    for item, says in (("beta", "expected KEY=VALUE"), ("=1", "expected KEY=VALUE"),
+                       ("beta=[1", "beta: not a value"), ("beta=&a 1", "anchors and aliases")):
+        with pytest.raises(ConfigError, match=says):
+            assignments([item], "--set")
+    with pytest.raises(ConfigError, match="no_such"):
+        load_config(None, {"core": assignments(["no_such=1"], "--set")})

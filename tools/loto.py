@@ -21,12 +21,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from imud.config import load_config  # noqa: E402
+from imud.config import assignments, load_config  # noqa: E402
 from imud.evaluation.broad_eval import evaluate_trial, load_trials  # noqa: E402
 from imud.evaluation.deadreckoning import summarise_starts  # noqa: E402
 from imud.io.readers import read_samples  # noqa: E402
@@ -37,11 +36,7 @@ HORIZONS = (1.0, 2.0, 5.0)
 
 def parse_change(text: str) -> tuple[str, dict]:
     name, _, body = text.partition("=")
-    core = {}
-    for item in filter(None, body.split(",")):
-        key, _, value = item.partition(":")
-        core[key] = yaml.safe_load(value)
-    return name, core
+    return name, assignments(filter(None, body.split(",")), f"change {name}", sep=":")
 
 
 def score(results) -> dict:

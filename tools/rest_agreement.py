@@ -14,12 +14,11 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from imud.config import load_config  # noqa: E402
+from imud.config import assignments, load_config  # noqa: E402
 from imud.settings import replace_validated  # noqa: E402
 from imud import schema as L  # noqa: E402
 from imud.core.pipeline import Core  # noqa: E402
@@ -36,11 +35,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     overrides = {"preset": args.preset} if args.preset else None
     core_cfg = load_config(args.config, overrides).core
-    changes = {}
-    for kv in args.set:
-        key, _, value = kv.partition("=")
-        changes[key] = yaml.safe_load(value)
-    core_cfg = replace_validated(core_cfg, changes, "core", "--set")
+    core_cfg = replace_validated(core_cfg, assignments(args.set, "--set"), "core", "--set")
     trials = args.trials or sorted((REPO.parent / "shared" / "data" / "broad").glob("*.hdf5"))
     total_agree = total_n = 0
     print(f"{'trial':48s} {'agree':>6s} {'motion|mov':>10s} {'rest|rest':>9s} {'segments':>8s}")

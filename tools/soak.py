@@ -18,12 +18,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from imud.config import load_config  # noqa: E402
+from imud.config import assignments, load_config  # noqa: E402
 from imud.devices.trajectories import TRAJECTORY_NAMES  # noqa: E402
 from imud.evaluation.soak import SPEED_FACTOR, soak  # noqa: E402
 
@@ -38,7 +37,7 @@ def main() -> int:
     ap.add_argument("--offsets", action="store_true", help="with the thesis's orientation-dependent offsets too")
     ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", help="core settings on top of the preset")
     args = ap.parse_args()
-    core = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)}
+    core = assignments(args.set, "--set")
     params = load_config(None, {"preset": args.preset, "core": core}).core
     head = (f"{'trajectory':<24} {'Hz':>4} {'seed':>4} {'off':>3} | {'rests':>5} {'late':>4} | {'motions':>7} "
             f"{'long':>4} | {'|v| max':>7} {'true':>5} | {'pos err m: med':>14} {'max':>7} | ok")
