@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imud.plain import plain
 from imud.schema import IN_COLS
 
 PROTOCOL_VERSION = 2   # 2: utc_offset_ns, FLAG_T_HOST, FLAG_SIMULATED, raw columns named ("Versions")
@@ -82,21 +83,7 @@ def encode_rows(rows: np.ndarray) -> bytes:
 
 def encode_json(obj: dict) -> bytes:
     """Payload of a JSON kind: compact UTF-8 JSON; NaN/Inf become null."""
-    return json.dumps(_finite(obj), separators=(",", ":"), allow_nan=False).encode()
-
-
-def _finite(obj):
-    if isinstance(obj, float):
-        return obj if obj == obj and obj not in (float("inf"), float("-inf")) else None
-    if isinstance(obj, dict):
-        return {str(k): _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _finite(obj.tolist())
-    if isinstance(obj, np.generic):
-        return _finite(obj.item())
-    return obj
+    return json.dumps(plain(obj, finite=True), separators=(",", ":"), allow_nan=False).encode()
 
 
 @dataclass
@@ -152,10 +139,10 @@ class Message:
         if self.rows is not None:
             d["n_rows"] = int(self.rows.shape[0])
             for i, name in enumerate(self.columns):
-                d[name] = _finite(self.rows[:, i].tolist())
+                d[name] = plain(self.rows[:, i], finite=True)
             utc = self.utc
             if utc is not None:
-                d["utc"] = _finite(utc.tolist())
+                d["utc"] = plain(utc, finite=True)
         else:
             d.update(self.data or {})
         return d

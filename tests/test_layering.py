@@ -23,7 +23,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "imud"
 
 # and the package itself (imud/__init__.py: the version)
-BOTTOM = ("imud.errors", "imud.schema", "imud.rotation", "imud.settings", "imud.native")
+BOTTOM = ("imud.errors", "imud.schema", "imud.rotation", "imud.settings", "imud.native", "imud.plain")
 CORE = "imud.core"
 NOT_FOR_THE_CORE = ("imud.config", "imud.io", "imud.devices", "imud.daemon", "imud.publisher",
                     "imud.calibration", "imud.evaluation", "imud.cli", "imud.client",

@@ -37,6 +37,7 @@ from imud.core.calibration import Calibration
 from imud.core.offset_model import no_offset_params
 from imud.config import read_yaml
 from imud.errors import ConfigError
+from imud.plain import plain
 
 FORMAT = "imud-calibration/1"
 AXES = ("x", "y", "z")
@@ -240,23 +241,6 @@ def calibration_to_yaml(cal: Calibration) -> str:
                               sort_keys=False, width=100)
         lines.append(body.rstrip())
     return "\n".join(lines) + "\n"
-
-
-def plain(value: Any) -> Any:
-    """numpy scalars and arrays as plain Python, for YAML."""
-    if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return plain(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value)
-    return value
 
 
 def store_gravity(path: str | Path, gravity: float, when: str) -> Path:

@@ -34,7 +34,7 @@ import numpy as np
 import zmq
 
 from imud import __version__, schema, wire
-from imud.calibration.files import calibration_for, plain, store_gravity
+from imud.calibration.files import calibration_for, store_gravity
 from imud.config import Config
 from imud.consumer import (C_HIST_LOST, C_HIST_N, C_NSEG, C_SEG_LOST, C_SEQ_GAPS, R_FIRST,
                            Consumer, warm)
@@ -48,6 +48,7 @@ from imud.devices import make_device
 from imud.errors import ConfigError, ImudError
 from imud.io.core_state import export_core_state
 from imud.io.recording import RecordingWriter
+from imud.plain import plain
 from imud.publisher import Publisher
 from imud.ring import Block, Wake
 from imud.security import is_loopback, load_server, start_authenticator

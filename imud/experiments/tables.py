@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from imud.plain import plain
+
 COLUMNS = ("thesis", "imud thesis preset", "imud default preset")
 
 
@@ -48,18 +50,8 @@ class Table:
 
     def to_dict(self) -> dict:
         return {"key": self.key, "title": self.title, "setup": self.setup, "columns": list(self.columns),
-                "rows": [{"label": r.label, "cells": list(r.cells), "values": _plain(r.values)}
+                "rows": [{"label": r.label, "cells": list(r.cells), "values": plain(r.values)}
                          for r in self.rows]}
-
-
-def _plain(v):
-    if isinstance(v, dict):
-        return {k: _plain(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple, np.ndarray)):
-        return [_plain(x) for x in v]
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
 
 
 def stat(values, digits: int = 3, unit: str = "") -> str:
