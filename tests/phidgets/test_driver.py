@@ -29,6 +29,14 @@ def make(bus, statuses=None, **keys):
     return dev, statuses
 
 
+def opened(**keys):
+    """A fake bus and a device on it, opened: (bus, device, its status log)."""
+    bus = FakeBus()
+    dev, statuses = make(bus, **keys)
+    dev.open()
+    return bus, dev, statuses
+
+
 def drain(dev):
     return dev.ring.pop_all()
 
@@ -36,9 +44,7 @@ def drain(dev):
 # ------------------------------------------------------------------ data path
 
 def test_60_s_at_250_hz_every_sample_accounted_and_no_1e300_reaches_the_core():
-    bus = FakeBus()
-    dev, statuses = make(bus)
-    dev.open()
+    bus, dev, statuses = opened()
     assert dev.interval_ms == 4
     bus.run(60.0)
     blk = drain(dev)
@@ -80,17 +86,13 @@ def test_units_are_converted_at_the_edge():
 
 
 def test_acc_sign_plus_one_keeps_the_reported_sign():
-    bus = FakeBus()
-    dev, _ = make(bus, acc_sign=1.0)
-    dev.open()
+    bus, dev, _ = opened(acc_sign=1.0)
     bus.run(0.05)
     assert drain(dev).data[0, 3] == pytest.approx(-G)
 
 
 def test_8_ms_interval_averages_two_samples_and_always_has_the_field():
-    bus = FakeBus()
-    dev, _ = make(bus, data_interval_ms=8)
-    dev.open()
+    bus, dev, _ = opened(data_interval_ms=8)
     bus.run(2.0)
     blk = drain(dev)
     assert len(blk) == 250 and dev.info().rate_hz == 125.0
@@ -99,9 +101,7 @@ def test_8_ms_interval_averages_two_samples_and_always_has_the_field():
 
 
 def test_replug_restores_4_ms_and_time_stays_monotonic_and_status_shows_the_outage():
-    bus = FakeBus()
-    dev, statuses = make(bus)
-    dev.open()
+    bus, dev, statuses = opened()
     ch = dev._ch
     bus.run(5.0)
     before = drain(dev)
@@ -183,9 +183,7 @@ def test_zero_gyro_waits_out_the_zero_rates_and_does_not_push_them(caplog):
 
 def test_mag_correction_is_applied_on_every_attach():
     params = [0.5, 0.01, -0.02, 0.03, 1.1, 0.9, 1.0, 0.0, 0.01, 0.0, -0.01, 0.0, 0.02]
-    bus = FakeBus()
-    dev, _ = make(bus, mag_correction=params)
-    dev.open()
+    bus, dev, _ = opened(mag_correction=params)
     ch = dev._ch
     assert ch.mag_correction == params
     ch.mag_correction = None
@@ -200,9 +198,7 @@ def test_mag_correction_needs_13_numbers():
 
 
 def test_error_event_is_reported_and_streaming_goes_on():
-    bus = FakeBus()
-    dev, statuses = make(bus)
-    dev.open()
+    bus, dev, statuses = opened()
     dev._ch.fire_error(4099, "One or more packets were lost")
     assert dev.status.state == STREAMING and "packets were lost" in dev.status.message
     bus.run(0.1)
@@ -210,9 +206,7 @@ def test_error_event_is_reported_and_streaming_goes_on():
 
 
 def test_stall_while_attached_sets_error_status():
-    bus = FakeBus()
-    dev, _ = make(bus, stall_timeout_s=0.2)
-    dev.open()
+    bus, dev, _ = opened(stall_timeout_s=0.2)
     bus.run(0.1)
     dev.start()
     try:
@@ -230,9 +224,7 @@ def test_stall_while_attached_sets_error_status():
 
 
 def test_nothing_is_pushed_after_stop():
-    bus = FakeBus()
-    dev, _ = make(bus)
-    dev.open()
+    bus, dev, _ = opened()
     dev.start()
     bus.run(0.1)
     dev.stop()
@@ -322,9 +314,7 @@ def test_shipped_config_loads():
 
 
 def test_bad_events_never_escape_the_handlers_and_are_counted():
-    bus = FakeBus()
-    dev, _ = make(bus)
-    dev.open()
+    bus, dev, _ = opened()
     ch = dev._ch
     ch._fire("data", [0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 4.0)       # 2 axes
     ch._fire("data", [0.0, 0.0, -1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], PUNK_DBL)  # no time
@@ -342,9 +332,7 @@ def test_bad_events_never_escape_the_handlers_and_are_counted():
 def test_failed_configuration_after_a_replug_is_an_error_and_data_still_counts():
     from fake_spatial import EPHIDGET_INVALIDARG, FakePhidgetException
 
-    bus = FakeBus()
-    dev, statuses = make(bus)
-    dev.open()
+    bus, dev, statuses = opened()
     ch = dev._ch
     bus.run(1.0)
     drain(dev)
@@ -364,9 +352,7 @@ def test_failed_configuration_after_a_replug_is_an_error_and_data_still_counts()
 
 
 def test_close_is_not_reported_as_an_outage():
-    bus = FakeBus()
-    dev, statuses = make(bus)
-    dev.open()
+    bus, dev, statuses = opened()
     dev.start()
     dev.stop()
     dev.close()
