@@ -170,11 +170,21 @@ def _pct(x, width=6):
     return text if text.startswith(" ") else " " + text
 
 
+ORI_KEYS = ("total", "heading", "inclination")
+ORI_HEAD = f"{'q tot':>6} {'head':>6} {'incl':>6} | {'fq tot':>6} {'head':>6} {'incl':>6}"
+
+
+def _ori_cells(q, fq) -> str:
+    """The cells under ORI_HEAD: ``q``, ``fq`` the RMSEs (ORI_KEYS) of the pipeline's and of
+    the running filter's quaternion."""
+    return " ".join(_f(x) for x in q) + " | " + " ".join(_f(x) for x in fq)
+
+
 def trial_table(results: list[TrialResult], horizons=HORIZONS_S) -> str:
     """Per trial: rest/motion agreement, orientation RMSE (deg), dead-reckoning errors."""
     hs = "".join(f"  {h:g}s mag   3d" for h in horizons)
-    head = (f"{'trial':<44} {'agree':>6} | {'q tot':>6} {'head':>6} {'incl':>6} | {'fq tot':>6} {'head':>6} "
-            f"{'incl':>6} | {'segs':>5} {'starts':>6}{hs} | {'drift m':>7} {'smooth':>7}")
+    head = (f"{'trial':<44} {'agree':>6} | {ORI_HEAD} | {'segs':>5} {'starts':>6}{hs} | {'drift m':>7} "
+            f"{'smooth':>7}")
     lines = [head, "-" * len(head)]
     for r in results:
         summ = summarise_starts(r.dr.starts, horizons)
@@ -185,9 +195,9 @@ def trial_table(results: list[TrialResult], horizons=HORIZONS_S) -> str:
         n_starts = len({s.t_start for s in r.dr.starts})
         fq = r.filt or {}
         lines.append(
-            f"{r.name[:44]:<44} {_pct(r.rest_agreement)} | {_f(r.quat['total'])} {_f(r.quat['heading'])} "
-            f"{_f(r.quat['inclination'])} | {_f(fq.get('total'))} {_f(fq.get('heading'))} "
-            f"{_f(fq.get('inclination'))} | {r.segments:>5} {n_starts:>6}{cells} | {_f(drift['median'], '{:7.2f}', 7)} "
+            f"{r.name[:44]:<44} {_pct(r.rest_agreement)} | "
+            f"{_ori_cells([r.quat[k] for k in ORI_KEYS], [fq.get(k) for k in ORI_KEYS])} | "
+            f"{r.segments:>5} {n_starts:>6}{cells} | {_f(drift['median'], '{:7.2f}', 7)} "
             f"{_f(smooth['median'], '{:7.2f}', 7)}")
     return "\n".join(lines)
 
@@ -195,8 +205,7 @@ def trial_table(results: list[TrialResult], horizons=HORIZONS_S) -> str:
 def group_table(groups: list[GroupSummary], horizons=HORIZONS_S) -> str:
     """Per group: mean of per-trial RMSE; dead-reckoning medians and means over the group's starts."""
     hs = "".join(f" | {h:g}s: n  med mag  3d  mean mag  3d" for h in horizons)
-    head = (f"{'group':<20} {'trials':>6} | {'q tot':>6} {'head':>6} {'incl':>6} | {'fq tot':>6} {'head':>6} "
-            f"{'incl':>6}{hs} | drift m: n   med  mean")
+    head = f"{'group':<20} {'trials':>6} | {ORI_HEAD}{hs} | drift m: n   med  mean"
     lines = [head, "-" * len(head)]
     for g in groups:
         def mean(key, which="quat"):
@@ -212,10 +221,9 @@ def group_table(groups: list[GroupSummary], horizons=HORIZONS_S) -> str:
                       f"{_pct(s['mag_mean'], 7)}{_pct(s['3d_mean'], 5)}")
         drift = summarise_drift([p for r in g.trials for p in r.dr.phases])
         lines.append(
-            f"{g.name[:20]:<20} {len(g.trials):>6} | {_f(mean('total'))} {_f(mean('heading'))} "
-            f"{_f(mean('inclination'))} | {_f(mean('total', 'filt'))} {_f(mean('heading', 'filt'))} "
-            f"{_f(mean('inclination', 'filt'))}{cells} | {drift['n']:>9} {_f(drift['median'], '{:5.2f}', 5)} "
-            f"{_f(drift['mean'], '{:5.2f}', 5)}")
+            f"{g.name[:20]:<20} {len(g.trials):>6} | "
+            f"{_ori_cells([mean(k) for k in ORI_KEYS], [mean(k, 'filt') for k in ORI_KEYS])}{cells} | "
+            f"{drift['n']:>9} {_f(drift['median'], '{:5.2f}', 5)} {_f(drift['mean'], '{:5.2f}', 5)}")
     return "\n".join(lines)
 
 
