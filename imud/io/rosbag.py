@@ -478,7 +478,6 @@ def write_bag(path: str | Path, streams: list[Stream], world_frame: str = "odom"
 
     try:
         writer.open()
-        total = sum(len(s.samples) for s in streams)
         done = 0
         for s in streams:
             _write_stream(put, mk, s, world_frame)

@@ -18,6 +18,7 @@ import zmq
 from imud import consumer as C
 from imud import wire
 from imud.client import Subscriber
+from pubsub import first_message
 from imud.core.params import CoreParams
 from imud.core.calibration import Calibration
 from imud import schema as L
@@ -448,11 +449,7 @@ def test_a_late_subscriber_gets_the_native_last_values_through_the_publisher(ctx
             ring.push(x[i], int(host_ns(i)))
         con.run(0, SUB_EVERY)
         sub = Subscriber(pub.endpoint, topics=("imud/imu0/motion",), ctx=ctx)
-        m = None
-        deadline = time.monotonic() + 5
-        while m is None and time.monotonic() < deadline:
-            pub.poll_subscriptions()
-            m = sub.recv(20)
+        m = first_message(pub, sub)
         assert m is not None and m.topic == "imud/imu0/motion" and m.last_value
         assert m.topic_seq == 0 and m.first_seq == 0
         out, _ = reference(x)

@@ -15,6 +15,7 @@ import zmq
 from imud import gate as gate_mod
 from imud import wire
 from imud.client import Subscriber
+from pubsub import first_message, until
 from imud.publisher import Publisher
 
 GREETING_30 = b"\xff" + bytes(8) + b"\x7f\x03\x00NULL" + bytes(16) + b"\x00" + bytes(31)
@@ -41,17 +42,6 @@ def raw_peer(pub: Publisher, greeting: bytes = GREETING_30 + READY_SUB) -> socke
 def frame(body: bytes, flags: int = 0) -> bytes:
     return bytes([flags]) + bytes([len(body)]) + body if len(body) < 256 else \
         bytes([flags | 0x02]) + len(body).to_bytes(8, "big") + body
-
-
-def until(cond, timeout=5.0, pub=None):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pub is not None:
-            pub.poll_subscriptions()
-        if cond():
-            return True
-        time.sleep(0.01)
-    return cond()
 
 
 def closed_by_gate(c: socket.socket) -> bool:
@@ -85,11 +75,7 @@ def test_only_the_topics_prefixes_pass_and_a_repeat_once_per_gap(pub):
 def test_a_libzmq_subscriber_gets_rows_and_last_values_through_the_gate(pub):
     pub.json("imu0", wire.STATUS, {"state": "streaming"})
     with Subscriber(pub.endpoint, topics=("imud/imu0/",)) as sub:
-        m = None
-        deadline = time.monotonic() + 5
-        while m is None and time.monotonic() < deadline:
-            pub.poll_subscriptions()
-            m = sub.recv(20)
+        m = first_message(pub, sub)
         assert m.last_value and m.data == {"state": "streaming"}   # a 3.1 SUBSCRIBE command passed
         rows = np.arange(20.0).reshape(2, 10)
         pub.rows("imu0", wire.RAW, rows, 0, 1, 2)

@@ -11,6 +11,7 @@ import zmq
 
 from imud import wire
 from imud.client import Subscriber
+from pubsub import first_message, until
 from imud.publisher import Publisher
 
 
@@ -26,11 +27,7 @@ def test_stalled_subscriber_is_dropped_to_and_a_reader_loses_nothing(ctx):
     pub = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=1000)
     stalled = Subscriber(pub.endpoint, ctx=ctx, rcvhwm=1, rcvbuf=2048)
     reader = Subscriber(pub.endpoint, ctx=ctx)
-    deadline = time.monotonic() + 5
-    while pub.subscriptions < 2 and time.monotonic() < deadline:
-        pub.poll_subscriptions()
-        time.sleep(0.01)
-    assert pub.subscriptions == 2
+    assert until(lambda: pub.subscriptions == 2, pub=pub)
     rows = np.zeros((16, len(wire.COLUMNS[wire.RAW])))
     got = 0
     for i in range(6000):                  # 8.6 MB, far beyond any socket buffer
@@ -58,11 +55,7 @@ def test_new_subscription_gets_the_last_value_flagged(ctx):
     pub.json("imu0", wire.STATUS, {"state": "streaming"})
     pub.json("imu1", wire.STATUS, {"state": "disconnected"})
     sub = Subscriber(pub.endpoint, topics=("imud/imu1/",), ctx=ctx)
-    m = None
-    deadline = time.monotonic() + 5
-    while m is None and time.monotonic() < deadline:
-        pub.poll_subscriptions()
-        m = sub.recv(20)
+    m = first_message(pub, sub)
     assert m.topic == "imud/imu1/status" and m.last_value and m.data == {"state": "disconnected"}
     assert m.topic_seq == 0
     assert sub.recv(100) is None  # imu0 not asked for
@@ -79,14 +72,7 @@ def test_subscriptions_are_applied_by_hand_and_only_for_the_daemons_topics(ctx, 
     wanted = Subscriber(pub.endpoint, topics=("imud/imu0/st",), ctx=ctx)
     other = Subscriber(pub.endpoint, topics=("x" * 100, "imud/imu0/status/longer"), ctx=ctx)
 
-    def settle(n):
-        deadline = time.monotonic() + 5
-        while pub.subscriptions < n and time.monotonic() < deadline:
-            pub.poll_subscriptions()
-            time.sleep(0.01)
-        assert pub.subscriptions == n
-
-    settle(1 if gate else 3)   # read: all three, or the one the gate let through
+    assert until(lambda: pub.subscriptions == (1 if gate else 3), pub=pub)   # read: all three, or the one the gate let through
     if gate:
         assert pub.counters()["gate"]["dropped"] == 2 and pub.counters()["gate"]["passed"] == 1
     time.sleep(0.2)
