@@ -206,7 +206,7 @@ class Core:
         """Restore a ``get_state`` copy in place (same parameters n and zv_buffer); all or
         nothing: ConfigError naming the first array that does not fit, before any is written."""
         a = self._arrays
-        names = (*(("calib",) if "calib" in saved else ()), *STATE_ARRAYS)
+        names = STATE_ARRAYS + (("calib",) if "calib" in saved else ())
         for name in names:
             if name not in saved:
                 raise ConfigError(f"core state: {name} is missing")

@@ -19,6 +19,7 @@ import numpy as np
 
 from imud.core.pipeline import Core
 from imud.errors import ConfigError
+from imud.plain import plain
 
 FORMAT = 1
 
@@ -44,8 +45,8 @@ def import_core_state(core: Core, saved: dict) -> None:
     for name, dst in core.get_state(calibration=True).items():
         src = saved["arrays"].get(name)
         src = src if isinstance(src, dict) else {}   # a forged file: named below
-        descr = np.lib.format.dtype_to_descr(dst.dtype)
-        if _plain(src.get("dtype")) != _plain(descr) or src.get("shape") != list(dst.shape):
+        descr = np.lib.format.dtype_to_descr(dst.dtype)   # plain: as JSON gives it back
+        if plain(src.get("dtype")) != plain(descr) or src.get("shape") != list(dst.shape):
             raise ConfigError(f"core state: {name} was saved as {str(src.get('shape'))[:40]} "
                               f"by another layout; this core's is {list(dst.shape)} (another "
                               "imud version or other parameters)")
@@ -57,9 +58,3 @@ def import_core_state(core: Core, saved: dict) -> None:
             raise ConfigError(f"core state: {name}: unreadable ({str(exc)[:80]})") from None
     core.set_state(new)
 
-
-def _plain(descr):
-    """A dtype description as JSON gives it back (tuples become lists)."""
-    if isinstance(descr, (list, tuple)):
-        return [_plain(d) for d in descr]
-    return descr
