@@ -1,6 +1,6 @@
 """Dependencies point down (docs/architecture.md, "Layers"), read from imud/ with ast.
 
-- the bottom (errors, schema, rotation, settings, native) imports nothing of
+- the bottom (errors, schema, rotation, settings, native, procfs) imports nothing of
   imud above it;
 - the core imports nothing of configuration files, input/output, devices,
   sockets or the daemon, not even through another module;
@@ -23,7 +23,8 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "imud"
 
 # and the package itself (imud/__init__.py: the version)
-BOTTOM = ("imud.errors", "imud.schema", "imud.rotation", "imud.settings", "imud.native")
+BOTTOM = ("imud.errors", "imud.schema", "imud.rotation", "imud.settings", "imud.native",
+          "imud.procfs")
 CORE = "imud.core"
 NOT_FOR_THE_CORE = ("imud.config", "imud.io", "imud.devices", "imud.daemon", "imud.publisher",
                     "imud.calibration", "imud.evaluation", "imud.cli", "imud.client",

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from imud import __version__, wire
+from imud import __version__, procfs, wire
 from imud.daemon.bias_capture import BiasCapture
 from imud.daemon.control import error
 from imud.errors import ImudError
@@ -51,35 +51,20 @@ def cmd_ping(d, req):
     return {"pong": True, "protocol": wire.PROTOCOL_VERSION, "version": __version__}
 
 
+# /proc's names -> the status reply's
+STATUS_MEMORY = (("VmRSS", "rss"), ("RssAnon", "anon"), ("RssFile", "file"))
+
+
 def memory_mib(by_mapping: bool = False) -> dict:
-    """This process's resident memory in MiB: all of it, anonymous (heap, arrays,
-    compiled code) and file-backed (libraries; the kernel can drop these pages).
+    """This process's resident memory in MiB, rounded to 0.1: ``rss`` (all of it),
+    ``anon`` and ``file`` (imud.procfs.memory_mib), part of the status reply.
 
     From /proc/self/status, cheap (the status command); ``by_mapping``: summed over
-    /proc/self/smaps, a few ms, the same figures natively, and under qemu-user those
-    of the emulated program's own mappings, without the emulator (the ready line).
+    /proc/self/smaps (imud.procfs.mapped_memory_mib), for the ready line, which under
+    qemu-user then leaves the emulator out.
     """
-    out = {}
-    try:
-        if by_mapping:
-            rss = anon = 0
-            with open("/proc/self/smaps") as f:
-                for line in f:
-                    if line.startswith("Rss:"):
-                        rss += int(line.split()[1])
-                    elif line.startswith("Anonymous:"):
-                        anon += int(line.split()[1])
-            return {"rss": round(rss / 1024, 1), "anon": round(anon / 1024, 1),
-                    "file": round((rss - anon) / 1024, 1)}
-        fields = {"VmRSS": "rss", "RssAnon": "anon", "RssFile": "file"}
-        with open("/proc/self/status") as f:
-            for line in f:
-                key, _, value = line.partition(":")
-                if key in fields:
-                    out[fields[key]] = round(int(value.split()[0]) / 1024, 1)
-    except OSError:
-        pass
-    return out
+    mem = procfs.mapped_memory_mib() if by_mapping else procfs.memory_mib()
+    return {name: round(mem[key], 1) for key, name in STATUS_MEMORY if key in mem}
 
 
 def cmd_status(d, req):
