@@ -1,12 +1,13 @@
 """Shared test fixtures: paths to the repository's and ../shared's data, and the CLI."""
 
 import signal
-import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from imud.harness import free_port  # noqa: F401  (for the tests)
 
 # A runner started in the background (a shell's `cmd &`) ignores SIGINT, and so would
 # every child it starts: the Ctrl-C tests need what an interactive shell gives them.
@@ -37,13 +38,6 @@ def imud_without(blocked, *args, timeout: float = 300, **kw) -> subprocess.Compl
             "sys.exit(main(sys.argv[1:]))\n")
     return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True,
                           text=True, timeout=timeout, **kw)
-
-
-def free_port() -> int:
-    """A loopback TCP port free at the moment of asking."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def broad_trials() -> list[Path]:
