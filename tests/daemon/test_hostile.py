@@ -22,6 +22,7 @@ from imud import wire
 from imud.client import Control, Subscriber
 from imud.errors import ImudError
 from imud.io.recording import read_recording, scan
+from imud.procfs import memory_mib
 
 REPO = Path(__file__).resolve().parents[2]
 CALIBRATION = REPO / "config" / "calibration" / "thesis-phidgets-imu1-kuka.yaml"
@@ -78,7 +79,7 @@ def test_any_request_gets_one_line_error_and_the_socket_lives(daemon, frames, sa
 
 
 def test_a_frame_beyond_1_mib_is_dropped_and_memory_stays(daemon):
-    rss0 = rss_mb(daemon.proc.pid)
+    rss0 = memory_mib(daemon.proc.pid)["VmRSS"]
     ctx = zmq.Context.instance()
     dealers = []
     for _ in range(20):     # 20 x 2 MiB queued at once took 935 MB before
@@ -89,7 +90,7 @@ def test_a_frame_beyond_1_mib_is_dropped_and_memory_stays(daemon):
         dealers.append(s)
     time.sleep(1.0)
     assert ask(daemon.ctl, [b'{"cmd":"ping"}'])["pong"]
-    assert rss_mb(daemon.proc.pid) - rss0 < 50
+    assert memory_mib(daemon.proc.pid)["VmRSS"] - rss0 < 50
     for s in dealers:
         assert not s.poll(100)      # no answer: the connection was closed
         s.close(0)
@@ -130,14 +131,6 @@ def test_every_message_says_its_device_is_simulated(daemon):
     both = wire.FLAG_T_HOST | wire.FLAG_SIMULATED
     assert motion.flags & both == both
     assert motion.utc is not None and motion.to_dict()["simulated"] is True
-
-
-def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return 0.0
-
 
 
 def test_a_write_error_ends_the_recording_at_once_and_says_so(daemon, tmp_path):
