@@ -91,9 +91,9 @@ class DaemonProc:
         self.cfg_path.write_text(yaml.safe_dump(cfg))
         self.stderr_path = tmp / "daemon.stderr"
         self._err = open(self.stderr_path, "wb")
+        self.started = time.monotonic()   # the start as a service manager sees it: fork and exec in
         self.proc = subprocess.Popen([*command, "run", "-c", str(self.cfg_path)],
                                      stdout=subprocess.DEVNULL, stderr=self._err, env=child_env(env))
-        self.started = time.monotonic()
 
     @classmethod
     @contextlib.contextmanager

@@ -40,6 +40,7 @@ Targets (issue 3): p99 < 2 ms, CPU < 5 % of one core, zero loss.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import subprocess
 import sys
@@ -48,29 +49,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from imud.client import Control, Subscriber  # noqa: E402
 from imud.daemon.threads import threads_on  # noqa: E402
-from imud.errors import ImudError  # noqa: E402
-
-CLK_TCK = os.sysconf("SC_CLK_TCK")
-
-
-def free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK   # utime, stime (fields 14, 15)
+from imud.harness import DaemonProc  # noqa: E402
+from imud.procfs import cpu_seconds, memory_mib  # noqa: E402
 
 
 def thread_cpu(pid: int) -> dict[str, float]:
@@ -79,10 +65,10 @@ def thread_cpu(pid: int) -> dict[str, float]:
     for task in Path(f"/proc/{pid}/task").iterdir():
         try:
             comm = (task / "comm").read_text().strip()
-            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
+            cpu = cpu_seconds(pid, thread=task.name)
+        except OSError:     # the thread has ended
             continue
-        out[comm] = out.get(comm, 0.0) + (int(fields[11]) + int(fields[12])) / CLK_TCK
+        out[comm] = out.get(comm, 0.0) + cpu
     return out
 
 
@@ -115,37 +101,10 @@ while True:
 ALL_CPUS = os.sched_getaffinity(0)
 
 
-def rss_mib(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-class Daemon:
-    def __init__(self, tmp: Path, devices: list[dict], cache_dir: str, **daemon_keys):
-        self.pub = f"tcp://127.0.0.1:{free_port()}"
-        self.ctl = f"tcp://127.0.0.1:{free_port()}"
-        cfg = tmp / "bench.yaml"
-        cfg.write_text(yaml.safe_dump({"devices": devices, "daemon": {
-            "pub_endpoint": self.pub, "ctl_endpoint": self.ctl, "log_level": "warning",
-            **daemon_keys}}))
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir}
-        self.err = open(tmp / "daemon.stderr", "ab")
-        self.t_start = time.monotonic()
-        self.proc = subprocess.Popen([sys.executable, "-m", "imud", "run", "-c", str(cfg)],
-                                     cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=self.err)
-
-    def stop(self) -> float:
-        t0 = time.monotonic()
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-        self.err.close()
-        return time.monotonic() - t0
+def start_daemon(tmp: Path, devices: list[dict], cache_dir: str, **daemon_keys) -> DaemonProc:
+    """The daemon on ``devices`` with numba's cache in ``cache_dir`` (cold: a fresh one)."""
+    return DaemonProc(tmp, devices, {"log_level": "warning", **daemon_keys},
+                      env={"NUMBA_CACHE_DIR": cache_dir})
 
 
 def fake(name: str, rate: float) -> dict:
@@ -153,16 +112,16 @@ def fake(name: str, rate: float) -> dict:
 
 
 def time_to_first_sample(tmp: Path, cache_dir: str) -> float:
-    d = Daemon(tmp, [fake("imu0", 250.0)], cache_dir)
+    d = start_daemon(tmp, [fake("imu0", 250.0)], cache_dir)
     sub = Subscriber(d.pub, topics=("imud/imu0/raw",))
     try:
         while True:
             m = sub.recv(100)
             if m is not None:
-                return time.monotonic() - d.t_start
+                return time.monotonic() - d.started
             if d.proc.poll() is not None:
-                raise SystemExit(f"daemon exited {d.proc.returncode}, see {tmp}/daemon.stderr")
-            if time.monotonic() - d.t_start > 300:
+                raise SystemExit(f"daemon exited {d.proc.returncode}: {d.stderr()}")
+            if time.monotonic() - d.started > 300:
                 raise SystemExit("no sample within 300 s")
     finally:
         sub.close()
@@ -176,20 +135,16 @@ def pct(a: np.ndarray, q: float) -> float:
 def measure(tmp: Path, cache_dir: str, devices: list[dict], duration: float, warmup: float = 2.0,
             join: bool = True, **daemon_keys) -> dict:
     """One run; ``join``: the subscriber moves to the daemon's CPU if the daemon has one."""
-    d = Daemon(tmp, devices, cache_dir, **daemon_keys)
+    d = start_daemon(tmp, devices, cache_dir, **daemon_keys)
     ref = subprocess.Popen([sys.executable, "-c", WAKE_FLOOR] + [str(x["rate_hz"]) for x in devices])
     sub = Subscriber(d.pub, topics=tuple(f"imud/{x['name']}/{k}" for x in devices
                                          for k in ("raw", "motion")))
     ctl = Control(d.ctl, timeout_ms=3000)
     try:
-        deadline = time.monotonic() + 300
-        while True:
-            try:
-                ctl.call("ping")
-                break
-            except ImudError:
-                if d.proc.poll() is not None or time.monotonic() > deadline:
-                    raise SystemExit(f"daemon did not start, see {tmp}/daemon.stderr")
+        try:
+            d.wait_ready(timeout=300)
+        except AssertionError as exc:
+            raise SystemExit(str(exc)) from None
         daemon_cpus = os.sched_getaffinity(d.proc.pid)
         joined = join and len(daemon_cpus) == 1   # daemon.cpu (see the docstring)
         if joined:
@@ -230,7 +185,7 @@ def measure(tmp: Path, cache_dir: str, devices: list[dict], duration: float, war
         ref_cpu = (cpu_seconds(ref.pid) - ref0) / elapsed * 100
         threads = {k: (v - threads0.get(k, 0.0)) / elapsed * 100
                    for k, v in thread_cpu(d.proc.pid).items()}
-        rss = rss_mib(d.proc.pid)
+        rss = memory_mib(d.proc.pid).get("VmRSS", math.nan)
         st = ctl.call("status")
         pub_drops = sub.lost - lost0
     finally:
