@@ -23,8 +23,6 @@ push interval (--push-rate) plus the wait for the next frame plus the work.
 from __future__ import annotations
 
 import argparse
-import os
-import signal
 import sys
 import tempfile
 import time
@@ -34,51 +32,41 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "tests" / "web"))
-sys.path.insert(0, str(REPO / "tests" / "daemon"))
+sys.path.insert(0, str(REPO / "tests" / "web"))   # the browser the browser test drives
 
 from chromium import Chromium, find_chromium  # noqa: E402
-from helpers import DaemonProc, start_web  # noqa: E402
 
-CLK_TCK = os.sysconf("SC_CLK_TCK")
+from imud.harness import DaemonProc, start_web, stop_process  # noqa: E402
+from imud.procfs import cpu_seconds  # noqa: E402
+
 RATES = (250.0, 100.0)
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
 def case(n_devices: int, duration: float, warmup: float, tmp: Path) -> dict:
     devices = [{"name": f"imu{i}", "kind": "fake", "rate_hz": RATES[i], "trajectory": "demo", "realtime": True,
                 "loop": True, "seed": i} for i in range(n_devices)]
-    d = DaemonProc(tmp, devices)
-    web = None
-    try:
-        d.wait_ready()
+    with DaemonProc.running(tmp, devices) as d:
         web, url = start_web(d.pub, tmp / "web.stderr")
-        with Chromium() as c:
-            c.goto(url)
-            c.wait_for(f"document.querySelectorAll('section.device[data-seq]').length == {n_devices}", 60)
-            time.sleep(warmup)
-            c.evaluate("(() => { const s = imud.stats; s.lagPub = []; s.lagRecv = []; s.numMs = []; s.plotMs = []; "
-                       "s.frames = 0; return 1; })()")
-            cpu0, t0 = cpu_seconds(web.pid), time.monotonic()
-            time.sleep(duration)
-            stats = c.evaluate("({pub: imud.stats.lagPub, recv: imud.stats.lagRecv, frames: imud.stats.frames, "
-                               "num: imud.stats.numMs, plot: imud.stats.plotMs, lost: imud.lost})")
-            cpu = (cpu_seconds(web.pid) - cpu0) / (time.monotonic() - t0)
-        pub, recv = np.array(stats["pub"]), np.array(stats["recv"])
-        return {"devices": n_devices, "n": len(pub), "fps": stats["frames"] / duration,
-                "pub_p50": np.median(pub), "pub_p99": np.percentile(pub, 99),
-                "recv_p50": np.median(recv), "recv_p99": np.percentile(recv, 99),
-                "cpu": 100 * cpu, "lost": stats["lost"], "num_ms": np.median(stats["num"]),
-                "plot_ms": np.median(stats["plot"])}
-    finally:
-        if web is not None:
-            web.send_signal(signal.SIGTERM)
-            web.wait(10)
-        d.stop()
+        try:
+            with Chromium() as c:
+                c.goto(url)
+                c.wait_for(f"document.querySelectorAll('section.device[data-seq]').length == {n_devices}", 60)
+                time.sleep(warmup)
+                c.evaluate("(() => { const s = imud.stats; s.lagPub = []; s.lagRecv = []; s.numMs = []; "
+                           "s.plotMs = []; s.frames = 0; return 1; })()")
+                cpu0, t0 = cpu_seconds(web.pid), time.monotonic()
+                time.sleep(duration)
+                stats = c.evaluate("({pub: imud.stats.lagPub, recv: imud.stats.lagRecv, frames: imud.stats.frames, "
+                                   "num: imud.stats.numMs, plot: imud.stats.plotMs, lost: imud.lost})")
+                cpu = (cpu_seconds(web.pid) - cpu0) / (time.monotonic() - t0)
+        finally:
+            stop_process(web)
+    pub, recv = np.array(stats["pub"]), np.array(stats["recv"])
+    return {"devices": n_devices, "n": len(pub), "fps": stats["frames"] / duration,
+            "pub_p50": np.median(pub), "pub_p99": np.percentile(pub, 99),
+            "recv_p50": np.median(recv), "recv_p99": np.percentile(recv, 99),
+            "cpu": 100 * cpu, "lost": stats["lost"], "num_ms": np.median(stats["num"]),
+            "plot_ms": np.median(stats["plot"])}
 
 
 def main() -> int:

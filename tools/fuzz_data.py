@@ -31,7 +31,7 @@ daemon's memory before/peak/after and CPU, the publisher's counters.
 
 from __future__ import annotations
 
-import os
+import math
 import subprocess
 import sys
 import tempfile
@@ -41,15 +41,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from fuzzing import PROGRESS_S, REPO, Campaign, parse, report  # noqa: E402
-
-sys.path.insert(0, str(REPO / "tests" / "daemon"))
-
-from helpers import DaemonProc  # noqa: E402
+from fuzzing import PROGRESS_S, Campaign, parse, report  # noqa: E402
 
 from imud.client import Control, Subscriber  # noqa: E402
+from imud.harness import DaemonProc  # noqa: E402
+from imud.procfs import cpu_seconds, memory_mib  # noqa: E402
 
-CLK_TCK = os.sysconf("SC_CLK_TCK")
 LATE_NS = 100_000_000
 MEMORY_MB = 100.0
 
@@ -57,15 +54,7 @@ PEER = Path(__file__).resolve().parent / "hostile_peer.py"
 
 
 def rss_mb(pid: int) -> float:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024
-    return float("nan")
-
-
-def cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK
+    return memory_mib(pid).get("VmRSS", math.nan)
 
 
 class Healthy(threading.Thread):
@@ -121,7 +110,7 @@ def phase(camp, name, d, healthy, ctl, mode, n, seconds, late_ms=LATE_NS / 1e6,
     pid = d.proc.pid
     healthy.take()
     pub0 = ctl.call("status")["daemon"]["publisher"]
-    rss0, cpu0, t0 = rss_mb(pid), cpu_s(pid), time.monotonic()
+    rss0, cpu0, t0 = rss_mb(pid), cpu_seconds(pid), time.monotonic()
     peer = subprocess.Popen([sys.executable, str(PEER), mode, d.pub, str(n), str(seconds)],
                             stdout=subprocess.PIPE, text=True)
     peak = rss0
@@ -136,7 +125,7 @@ def phase(camp, name, d, healthy, ctl, mode, n, seconds, late_ms=LATE_NS / 1e6,
         camp.fail(name, f"daemon died (exit {d.proc.returncode})")
         return
     dt = time.monotonic() - t0
-    after, cpu = rss_mb(pid), (cpu_s(pid) - cpu0) / dt
+    after, cpu = rss_mb(pid), (cpu_seconds(pid) - cpu0) / dt
     pub1 = ctl.call("status")["daemon"]["publisher"]
     seen = healthy.take()
     camp.result.cases += max(sent, 1)
@@ -166,13 +155,12 @@ def run(n: int, seconds: float = 10.0, late_ms: float = LATE_NS / 1e6,
     with it up to their sizes there)."""
     camp = Campaign("data socket peers")
     lim = {"late_ms": late_ms, "memory_mb": memory_mb}
-    with tempfile.TemporaryDirectory(prefix="fuzz-data-") as tmp:
-        d = DaemonProc(Path(tmp), [{"name": "imu0", "kind": "fake", "rate_hz": 250.0},
-                                   {"name": "imu1", "kind": "fake", "rate_hz": 100.0}],
-                       {"log_level": "warning"})
+    devices = [{"name": "imu0", "kind": "fake", "rate_hz": 250.0},
+               {"name": "imu1", "kind": "fake", "rate_hz": 100.0}]
+    with tempfile.TemporaryDirectory(prefix="fuzz-data-") as tmp, \
+            DaemonProc.running(Path(tmp), devices, {"log_level": "warning"}) as d:
         healthy = None
         try:
-            d.wait_ready()
             ctl = Control(d.ctl, timeout_ms=5000)
             healthy = Healthy(d.pub)
             healthy.start()
@@ -190,8 +178,6 @@ def run(n: int, seconds: float = 10.0, late_ms: float = LATE_NS / 1e6,
                 healthy.stop.set()
                 healthy.join(2)
                 healthy.sub.close()
-            if d.proc.poll() is None:
-                d.stop()
     return camp.done()
 
 

@@ -118,10 +118,10 @@ def thesis(tmp: Path) -> None:
 
 
 def web(tmp: Path) -> None:
-    sys.path.insert(0, str(REPO / "tests" / "web"))
-    sys.path.insert(0, str(REPO / "tests" / "daemon"))
+    sys.path.insert(0, str(REPO / "tests" / "web"))   # the browser the browser test drives
     from chromium import Chromium, find_chromium
-    from helpers import DaemonProc, start_web
+
+    from imud.harness import DaemonProc, start_web, stop_process
 
     if find_chromium() is None:
         print("no chromium: web screenshot skipped", file=sys.stderr)
@@ -130,24 +130,19 @@ def web(tmp: Path) -> None:
                 "loop": True, "seed": 0},
                {"name": "imu1", "kind": "fake", "rate_hz": 100.0, "trajectory": "volksbot_curve",
                 "realtime": True, "loop": True, "seed": 1}]
-    d = DaemonProc(tmp, devices)
-    proc = None
-    try:
-        d.wait_ready()
+    with DaemonProc.running(tmp, devices) as d:
         proc, url = start_web(d.pub, tmp / "web.stderr")
-        with Chromium(1500, 1250) as c:
-            c.goto(url)
-            c.wait_for("document.querySelectorAll('section.device[data-seq]').length == 2", 60)
-            c.evaluate("(() => { const s = document.querySelector('#window'); s.value = '30'; "
-                       "s.dispatchEvent(new Event('change')); return 1; })()")
-            time.sleep(28)
-            c.screenshot(IMG / "web.png")
-        print(f"wrote {IMG / 'web.png'}")
-    finally:
-        if proc is not None:
-            proc.terminate()
-            proc.wait(10)
-        d.stop()
+        try:
+            with Chromium(1500, 1250) as c:
+                c.goto(url)
+                c.wait_for("document.querySelectorAll('section.device[data-seq]').length == 2", 60)
+                c.evaluate("(() => { const s = document.querySelector('#window'); s.value = '30'; "
+                           "s.dispatchEvent(new Event('change')); return 1; })()")
+                time.sleep(28)
+                c.screenshot(IMG / "web.png")
+        finally:
+            stop_process(proc)
+    print(f"wrote {IMG / 'web.png'}")
 
 
 def main() -> int:
