@@ -20,6 +20,8 @@ import threading
 import time
 import urllib.request
 
+from imud.harness import stop_process
+
 CANDIDATES = ("chromium", "chromium-browser", "google-chrome")
 FLAGS = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -122,13 +124,7 @@ class Chromium:
             if getattr(self, "ws", None) is not None:
                 self._conn.__exit__(None, None, None)
         finally:
-            if self.proc.poll() is None:
-                self.proc.terminate()
-                try:
-                    self.proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    self.proc.kill()
-                    self.proc.wait()
+            stop_process(self.proc)
             shutil.rmtree(self.profile, ignore_errors=True)
 
     def __enter__(self):
