@@ -33,23 +33,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from imud import wire  # noqa: E402
+from imud import procfs, wire  # noqa: E402
 from imud.client import Control, Subscriber  # noqa: E402
 from imud.errors import ImudError  # noqa: E402
 
 STOP_TIMEOUT_S = 10.0  # systemd/imud.service TimeoutStopSec
-
-
-def memory(pid: int) -> dict:
-    out = {}
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            key, _, value = line.partition(":")
-            if key in ("VmRSS", "VmHWM", "RssAnon", "RssFile"):
-                out[key] = round(int(value.split()[0]) / 1024, 1)
-    except OSError:
-        pass
-    return out
 
 
 class Checks:
@@ -164,7 +152,7 @@ def main() -> int:
             summary["daemon_memory_mib"] = st["daemon"].get("memory_mib")
         except ImudError as exc:
             check("control socket answers", False, str(exc))
-        summary["memory_mib"] = memory(proc.pid)
+        summary["memory_mib"] = {k: round(v, 1) for k, v in procfs.memory_mib(proc.pid).items()}
 
         # ---- watchdog: pings every WatchdogSec/2 from READY on (read what is queued first)
         notifications(ns, notes, time.monotonic() + 0.2)
