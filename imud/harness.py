@@ -3,8 +3,8 @@
 Shipped with imud as numpy.testing is with numpy; imud itself does not use it.
 :class:`DaemonProc` runs ``imud run`` on a configuration of its own, its sockets
 on free loopback ports, and :func:`start_web` runs ``imud web``. Their children
-import the same imud as this process (its directory goes first on their
-PYTHONPATH): a checkout's, not another one installed.
+import the imud this process imported (its directory goes first on their
+PYTHONPATH), a worktree's say, not another one installed.
 
     with DaemonProc.running(tmp, [{"name": "imu0", "kind": "fake", "rate_hz": 250.0}]) as d:
         Control(d.ctl).call("status")
@@ -73,7 +73,8 @@ def child_env(env: dict | None = None) -> dict:
 class DaemonProc:
     """``imud run`` as a subprocess on ``devices`` (entries of the configuration's
     ``devices``), publishing on ``pub`` and answering on ``ctl``, both free loopback
-    ports; its configuration (``cfg_path``) and stderr (``stderr_path``) go into ``tmp``.
+    ports; its configuration (``cfg_path``) and stderr (``stderr_path``) go into ``tmp``;
+    ``proc`` is the Popen, ``started`` the time.monotonic() of its start.
 
     ``daemon``: more keys of the configuration's ``daemon`` section; ``extra``: more
     top-level sections; ``command``: what runs the imud CLI (a test's launcher, say);
@@ -91,7 +92,7 @@ class DaemonProc:
         self.cfg_path.write_text(yaml.safe_dump(cfg))
         self.stderr_path = tmp / "daemon.stderr"
         self._err = open(self.stderr_path, "wb")
-        self.started = time.monotonic()   # the start as a service manager sees it: fork and exec in
+        self.started = time.monotonic()   # before the fork: start times count exec and imports
         self.proc = subprocess.Popen([*command, "run", "-c", str(self.cfg_path)],
                                      stdout=subprocess.DEVNULL, stderr=self._err, env=child_env(env))
 
