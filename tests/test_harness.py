@@ -96,6 +96,7 @@ def test_wait_for_returns_the_first_true_value_or_says_what_did_not_come():
 
 
 def test_children_import_this_imud():
-    out = subprocess.run([sys.executable, "-c", "import imud; print(imud.__file__)"], cwd="/",
+    # -S: no site-packages, so no editable install finds imud for the child; only PYTHONPATH can
+    out = subprocess.run([sys.executable, "-S", "-c", "import imud; print(imud.__file__)"], cwd="/",
                          env=child_env(), capture_output=True, text=True, check=True).stdout
     assert Path(out.strip()) == Path(ROOT) / "imud" / "__init__.py"

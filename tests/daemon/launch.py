@@ -5,7 +5,11 @@ import dataclasses
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+HERE = os.path.dirname(os.path.abspath(__file__))
+# testdev beside this file, and this checkout's imud before an installed one: run as a
+# script, Python puts only this folder on the path, so a worktree's run would import the
+# editable install's imud
+sys.path[:0] = [HERE, os.path.dirname(os.path.dirname(HERE))]
 
 from imud.config import DEVICE_KINDS  # noqa: E402
 
