@@ -135,9 +135,6 @@ class DaemonProc:
         return took
 
 
-running_daemon = DaemonProc.running
-
-
 def start_web(pub: str, log: Path, *args: str):
     """``imud web PUB --port 0 [ARGS]`` as a subprocess, stderr to ``log``; returns it and the
     page URL it printed (AssertionError with its stderr if it prints none within 30 s)."""

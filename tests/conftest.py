@@ -7,7 +7,6 @@ from pathlib import Path
 
 import pytest
 
-from imud.harness import free_port  # noqa: F401  (for the tests)
 
 # A runner started in the background (a shell's `cmd &`) ignores SIGINT, and so would
 # every child it starts: the Ctrl-C tests need what an interactive shell gives them.

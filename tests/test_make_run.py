@@ -13,7 +13,8 @@ import time
 
 import pytest
 
-from conftest import REPO, free_port
+from conftest import REPO
+from imud.harness import free_port
 
 pytestmark = pytest.mark.skipif(not shutil.which("make") or not (REPO / ".venv/bin/imud").exists(),
                                 reason="needs make and the .venv that make test builds")

@@ -15,7 +15,8 @@ import sys
 
 import yaml
 
-from conftest import REPO, free_port
+from conftest import REPO
+from imud.harness import free_port
 
 SCRIPT = REPO / "tools" / "pi_check.sh"
 DOCS = REPO / "docs" / "install-pi.md"

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from daemon.helpers import LAUNCH, DaemonProc, free_port, running_daemon
+from daemon.helpers import LAUNCH, DaemonProc, running_daemon
+from imud.harness import free_port
 
 from imud.client import Control
 from imud.io.recording import TruncatedRecording, read_recording, scan

@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 from imud import harness
-from imud.harness import free_port, start_web, wait_for  # noqa: F401  (for the tests)
 
 HERE = Path(__file__).resolve().parent
 LAUNCH = HERE / "launch.py"
@@ -21,7 +20,7 @@ class DaemonProc(harness.DaemonProc):
     tests/daemon/testdev.py (IMUD_TESTDEV), which then plays the fake devices."""
 
     def __init__(self, tmp: Path, devices: list[dict], daemon: dict | None = None,
-                 script: dict | None = None, extra: dict | None = None):
+                 extra: dict | None = None, *, script: dict | None = None):
         super().__init__(tmp, devices, daemon, extra, command=(sys.executable, str(LAUNCH)),
                          env=None if script is None else {"IMUD_TESTDEV": json.dumps(script)})
 

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 import zmq
-from helpers import LAUNCH, running_daemon, wait_for
+from helpers import LAUNCH, running_daemon
+from imud.harness import wait_for
 
 from imud import wire
 from imud.client import Control, Subscriber

@@ -20,7 +20,8 @@ from imud.client import Control, Subscriber
 from imud import schema
 from imud.errors import ImudError
 
-from helpers import DaemonProc, wait_for
+from helpers import DaemonProc
+from imud.harness import wait_for
 
 T_NAN, T_JUMP, T_UNPLUG, T_BURST = 1.5, 2.5, 3.5, 1.2
 SCRIPT = {
@@ -62,7 +63,7 @@ class Collector(threading.Thread):
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("live")
-    d = DaemonProc(tmp, DEVICES, {"status_period": 0.5}, SCRIPT)
+    d = DaemonProc(tmp, DEVICES, {"status_period": 0.5}, script=SCRIPT)
     ctx = zmq.Context()
     stalled = Subscriber(d.pub, ctx=ctx, rcvhwm=1, rcvbuf=2048)   # subscribes, never reads
     col = Collector(d.pub)

@@ -14,7 +14,8 @@ from imud.client import Control, Subscriber
 from imud.errors import ImudError
 from imud.security import create_keys
 
-from helpers import DaemonProc, free_port, run_cli
+from helpers import DaemonProc, run_cli
+from imud.harness import free_port
 
 DEV = [{"name": "imu0", "kind": "fake", "rate_hz": 100.0}]
 
@@ -83,7 +84,7 @@ def curve_daemon(tmp_path_factory):
     create_keys(tmp / "other")  # a valid key pair the daemon never authorized
     d = DaemonProc(tmp, DEV, {"curve_server_key": str(good["server_secret"]),
                               "curve_authorized_dir": str(good["authorized"]),
-                              "curve_data": True}, {"imu0": {}})
+                              "curve_data": True}, script={"imu0": {}})
     try:
         d.wait_ready(curve=tmp / "keys")
         yield d, tmp
@@ -151,7 +152,7 @@ def _cpus_of_every_thread(pid: int) -> set[frozenset]:
 @pytest.mark.parametrize("cpu", ["default", None])
 def test_daemon_threads_share_one_cpu_unless_told_not_to(tmp_path, cpu):
     mine = frozenset(os.sched_getaffinity(0))
-    d = DaemonProc(tmp_path, DEV, {} if cpu == "default" else {"cpu": cpu}, {"imu0": {}})
+    d = DaemonProc(tmp_path, DEV, {} if cpu == "default" else {"cpu": cpu}, script={"imu0": {}})
     try:
         d.wait_ready()
         # drivers, consumer, control, ZeroMQ I/O: all of them, including those started late

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import imud.devices.phidgets as phidgets
-from daemon.helpers import free_port
+from imud.harness import free_port
 from fake_spatial import FakeBus, TrajectoryMotion, assert_device_dt
 from imud.client import Subscriber
 from imud.config import config_from_dict

@@ -24,7 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "daemon"))
 
 from chromium import find_chromium  # noqa: E402
-from helpers import DaemonProc, start_web  # noqa: E402
+from helpers import DaemonProc  # noqa: E402
+from imud.harness import start_web  # noqa: E402
 
 from imud.client import Subscriber  # noqa: E402
 
