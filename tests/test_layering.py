@@ -1,6 +1,6 @@
 """Dependencies point down (docs/architecture.md, "Layers"), read from imud/ with ast.
 
-- the bottom (errors, schema, rotation, settings, native, procfs) imports nothing of
+- the bottom (errors, schema, rotation, settings, native, plain, procfs) imports nothing of
   imud above it;
 - the core imports nothing of configuration files, input/output, devices,
   sockets or the daemon, not even through another module;
