@@ -56,6 +56,8 @@ def integration_acc(p, cal, s, q, r, acc, integrating):
             o = offset_model_at(cal.offset_model, pitch, roll)
             if p.frame == FRAME_EARTH:
                 o = quat_rotate(q, o)
+    elif integrating:
+        o = get3(s.seg_off)       # the motion's own (motion.segment_offsets)
     elif p.frame == FRAME_EARTH:
         o = get3(s.off_earth)
     else:

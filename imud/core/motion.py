@@ -83,18 +83,19 @@ def motion_start(p, c, cal, s, wv, ws, t, t_prev, acc, gyr_norm, q, u, flags):
         s.n_gravity_updates += 1
     motion_reset(s, t, t_prev)
     s.guard_on = 1 if learned & 2 else 0   # a cruise needs a motion that began from a real rest
+    tilted = False
     if p.tilt_from_rest and s.rest_count > 0 and not filter_in_motion(p):
-        q, u = tilt_from_rest(s, q, u, learned & 2)
+        q, u, tilted = tilt_from_rest(s, q, u)
     if c.gravity_learning == GLEARN_MODEL and (learned & 1) and s.rest_count > 0:
         gravity_from_model(cal, s, q)
     r = remove_gravity(acc, u, s.gravity)
     window_start(p, c, s, wv, ws, acc if p.rest_on_acc else r, gyr_norm)
-    if p.initial_yaw == YAW_ROBOT:
+    if robot_heading_applies(p):
         q = heading_from_robot(p, s, q)
     put3(s.eul, euler_from_quat(q))
     put4(s.q, q)
     put4(s.motion_q0, q)
-    segment_offsets(p, cal, s, q)
+    segment_offsets(p, cal, s, q, tilted and (learned & 2) != 0)
     return q, r, flags | L.FLAG_MOTION_START
 
 
@@ -128,41 +129,53 @@ def motion_reset(s, t, t_prev):
 
 
 @njit(**NJ)
-def tilt_from_rest(s, q, u, offsets_learned):
-    """Initial tilt from the rest phase's mean specific force (not in the thesis): (q, up).
+def tilt_from_rest(s, q, u):
+    """Initial tilt from the rest phase's mean specific force (not in the thesis): (q, up,
+    whether it tilted).
 
     The smallest rotation of the filter's q that puts the measured up axis on the
-    earth's up axis; heading stays the filter's. Offsets learned at this start are
-    recomputed with that tilt (sec. 3.4.5 with this q).
+    earth's up axis; heading stays the filter's. The offsets this motion removes
+    follow from that tilt (segment_offsets).
     """
-    n = s.rest_count
-    m = (s.rest_sum_acc[0] / n, s.rest_sum_acc[1] / n, s.rest_sum_acc[2] / n)
+    m = _rest_mean_acc(s)
     na = math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
     if na > 0.0:
         d = shortest_arc((m[0] / na, m[1] / na, m[2] / na), u)
         q = quat_normalize(quat_mul(q, d))
-        u = up_in_sensor(q)
-        if offsets_learned:
-            g = s.gravity
-            put3(s.off_sensor, remove_gravity(m, u, g))
-            ex, ey, ez = quat_rotate(q, m)
-            put3(s.off_earth, (ex, ey, ez - g))
-    return q, u
+        return q, up_in_sensor(q), True
+    return q, u, False
+
+
+@njit(**NJ)
+def _rest_mean_acc(s):
+    n = s.rest_count
+    return s.rest_sum_acc[0] / n, s.rest_sum_acc[1] / n, s.rest_sum_acc[2] / n
 
 
 @njit(**NJ)
 def heading_from_robot(p, s, q):
     """yaw(0) = Yaw_Robot (sec. 4.2.2): the orientation turned about earth z by the
     robot's heading less the filter's yaw, fixed at the first start after the heading
-    was set, so later motions keep the heading change the filter saw in between; the
-    earth-frame offsets turn with it."""
+    was set, so later motions keep the heading change the filter saw in between (the
+    motion's earth-frame offsets turn with it: segment_offsets)."""
     if s.heading_set == 0:
         s.heading_off = wrap_pi(p.robot_heading - euler_from_quat(q)[2])
         s.heading_set = 1
+    return quat_normalize(quat_mul(robot_turn(s), q))
+
+
+@njit(**NJ)
+def robot_heading_applies(p):
+    """initial_yaw robot turns the motion's attitude where that is the gyro's; the filter's
+    in motion (orientation_in_motion filter) keeps its own heading, and so do its offsets."""
+    return p.initial_yaw == YAW_ROBOT and not filter_in_motion(p)
+
+
+@njit(**NJ)
+def robot_turn(s):
+    """The turn about earth z that heading_from_robot applies."""
     h = 0.5 * s.heading_off
-    qz = (math.cos(h), 0.0, 0.0, math.sin(h))
-    put3(s.off_earth, quat_rotate(qz, get3(s.off_earth)))
-    return quat_normalize(quat_mul(qz, q))
+    return math.cos(h), 0.0, 0.0, math.sin(h)
 
 
 @njit(**NJ)
@@ -192,13 +205,27 @@ def window_start(p, c, s, wv, ws, sig, gyr_norm):
 
 
 @njit(**NJ)
-def segment_offsets(p, cal, s, q):
-    """The offsets of this segment at its start, in the integration frame (sec. 3.4.5, 4.1.2)."""
+def segment_offsets(p, cal, s, q, tilted):
+    """The offsets this motion removes, in its integration frame, at its start orientation
+    ``q`` (sec. 3.4.5, 4.1.2). With rest offsets: those learned at rest, or with
+    ``tilted`` (tilt_from_rest, offsets learned at this start) recomputed at q's tilt,
+    and in the earth frame turned as heading_from_robot turned q. The rest's own
+    offsets stay as learned, in the filter's frame: the next rest and motion use them."""
     if p.offset_mode == OFFMODE_MODEL:
         o = offset_model_at(cal.offset_model, s.eul[1], s.eul[0])
         put3(s.seg_off, quat_rotate(q, o) if p.frame == FRAME_EARTH else o)
+    elif tilted:
+        m, g = _rest_mean_acc(s), s.gravity
+        if p.frame == FRAME_EARTH:
+            ex, ey, ez = quat_rotate(q, m)
+            put3(s.seg_off, (ex, ey, ez - g))
+        else:
+            put3(s.seg_off, remove_gravity(m, up_in_sensor(q), g))
+    elif p.frame == FRAME_EARTH:
+        o = get3(s.off_earth)
+        put3(s.seg_off, quat_rotate(robot_turn(s), o) if robot_heading_applies(p) else o)
     else:
-        put3(s.seg_off, get3(s.off_earth) if p.frame == FRAME_EARTH else get3(s.off_sensor))
+        put3(s.seg_off, get3(s.off_sensor))
 
 
 @njit(**INLINE)

@@ -151,7 +151,9 @@ class CoreParams:
     initial_yaw: str = setting("filter", "heading at a motion start (sec. 3.4.3): filter (the "
                                "filter's yaw) or robot (sec. 4.2.2: the first motion after "
                                "robot_heading is set starts at that heading, later ones keep "
-                               "the filter's change of heading since)", choices=("filter", "robot"))
+                               "the filter's change of heading since; only where the motion's "
+                               "orientation is the gyro's: orientation_in_motion gyro or the "
+                               "planar frame)", choices=("filter", "robot"))
     robot_heading: float = setting(0.0, "initial_yaw robot: the robot's heading (Yaw_Robot of "
                                    "sec. 4.2.2), ENU yaw from east; setting it at run time "
                                    "re-anchors the next motion start", "rad", lo=-6.2832,
