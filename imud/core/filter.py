@@ -61,6 +61,7 @@ from numba import njit
 
 from imud.core.madgwick import (from_enu, initial_from_acc, initial_from_acc_mag, to_enu,
                                 update_imu, update_marg)
+from imud.core.motion import filter_in_motion
 from imud.core.records import EST_VQF, FILTER_6D
 from imud.core.vec import get3, get4, put3, put4
 from imud.rotation.scalar import nlerp, quat_integrate_gyr, up_in_sensor
@@ -141,8 +142,9 @@ def madgwick_step(p, s, acc, gyr, mag, use_mag, dt):
 def motion_attitude(p, s, vs, t, dt, gyr, fq):
     """The attitude gravity removal and integration use in motion (module doc): for up to
     vqf_motion_hold s after a start the gyro alone from VQF's orientation and gyro bias
-    at the start, then VQF's own (with the offsets that go with it)."""
-    if p.estimator != EST_VQF:
+    at the start, then VQF's own (with the offsets that go with it). Only where the filter's
+    orientation is the motion's (filter_in_motion): elsewhere nothing would read it."""
+    if p.estimator != EST_VQF or not filter_in_motion(p):
         return fq
     if s.moving == 0:
         # at rest: the gyro's attitude drawn to VQF's with REST_PULL, so the next motion starts
