@@ -8,11 +8,21 @@ imud/cli/warm.py). :func:`ensure_compiled` is the daemon's start: it loads
 from the cache, and when the cache is cold it first runs ``imud warm`` as a
 child process, so that the compiler's memory (about 300 MB) goes with the
 child, then unmaps LLVM's code (:func:`release_llvm_pages`).
+
+numba checks a cached function against its own source file only (mtime and
+size), not against the files of the functions it calls or inlines: after an
+edit or a ``git pull`` that changes imud/core/motion.py alone,
+kernel.process_block, which has motion's steps compiled into it, would load
+the old code. :func:`drop_stale_cache` therefore keys all of imud's cache on
+one digest of every file with jitted code; :func:`warm` (the daemon's start,
+``imud warm``) and the test session call it first.
 """
 
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import importlib
 import mmap
 import os
 import re
@@ -21,11 +31,14 @@ import sys
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from llvmlite import binding as llvm
 from numba.core import config as numba_config
 from numba.core import event
+from numba.core.caching import FunctionCache
+from numba.core.registry import CPUDispatcher
 
 from imud.config import FakeDeviceConfig
 from imud.consumer import warm as warm_consumer
@@ -39,6 +52,8 @@ from imud.schema import N_IN
 
 EXTEND_EVERY_S = 10.0   # while a child compiles, ask systemd for more start time this often
 EXTEND_BY_S = 60.0      # ... this much beyond now (sd_notify EXTEND_TIMEOUT_USEC)
+STAMP = "imud-sources.sha256"   # in each of imud's cache directories: the digest it was filled for
+PACKAGE = Path(__file__).resolve().parent
 
 
 # ---------------------------------------------------------------- the steps
@@ -99,10 +114,56 @@ class _Compiles(event.Listener):
         pass
 
 
+def _cached_dispatchers(package: Path) -> list:
+    """Every jitted function of ``package`` that numba caches (its modules with jitted code
+    imported)."""
+    out = []
+    for path in sorted(package.rglob("*.py")):
+        if "njit(" not in path.read_text(encoding="utf-8"):
+            continue
+        parts = path.relative_to(package.parent).with_suffix("").parts
+        module = importlib.import_module(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+        out += [f for f in vars(module).values()
+                if isinstance(f, CPUDispatcher) and isinstance(f._cache, FunctionCache)]
+    return out
+
+
+def drop_stale_cache(package: Path = PACKAGE) -> int:
+    """Remove imud's (``package``'s) compiled code from numba's cache when any file with
+    jitted code has changed since it was compiled (module doc); the number of files removed."""
+    functions = _cached_dispatchers(package)
+    digest = hashlib.sha256()
+    for name in sorted({f.py_func.__code__.co_filename for f in functions}):
+        digest.update(Path(name).relative_to(package).as_posix().encode() + b"\0")
+        digest.update(Path(name).read_bytes())
+    stamp_text = digest.hexdigest() + "\n"
+    removed = 0
+    for folder in sorted({Path(f.stats.cache_path) for f in functions}):
+        stamp = folder / STAMP
+        try:
+            if stamp.read_text() == stamp_text:
+                continue
+        except OSError:
+            pass   # no stamp yet: what is there may be of any version
+        try:
+            for entry in folder.iterdir():
+                if entry.suffix in (".nbi", ".nbc"):
+                    entry.unlink(missing_ok=True)
+                    removed += 1
+            if folder.is_dir():
+                tmp = folder / f".{STAMP}.{os.getpid()}"
+                tmp.write_text(stamp_text)
+                os.replace(tmp, stamp)
+        except OSError:
+            pass   # not ours to write (a read-only install): numba does not use it either
+    return removed
+
+
 def warm(n_devices: int = 1, say=None, probe: bool = False) -> Report:
     """Run :data:`STEPS` for ``n_devices`` devices; ``say(text)`` is told each step
     as it starts and ends. With ``probe``: raise ColdCache at the first function numba
-    would compile, before compiling it."""
+    would compile, before compiling it. Stale cache entries go first (drop_stale_cache)."""
+    drop_stale_cache()
     report = Report()
     counter = _Compiles(probe)
     t0 = time.perf_counter()

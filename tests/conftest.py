@@ -14,6 +14,15 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
 REPO = Path(__file__).resolve().parent.parent
+
+
+def pytest_configure(config):
+    """Before any test compiles or loads jitted code: drop what numba cached for other
+    sources (imud.warm.drop_stale_cache). Once, in the main process, before the workers."""
+    if not hasattr(config, "workerinput"):
+        from imud.warm import drop_stale_cache   # numba and all jitted modules: ~1 s
+        drop_stale_cache()
+
 SHARED = REPO.parent / "shared"
 BROAD_DIR = SHARED / "data" / "broad"
 XSENS_DIR = SHARED / "data" / "xsens"

@@ -154,3 +154,47 @@ def test_the_childs_lines_go_through_the_daemons_log(caplog):
         W.warm_in_child(1, None, [sys.executable, "-c", "print('step one'); print('step two')"],
                         log=logging.getLogger("test-child"))
     assert [r.getMessage() for r in caplog.records if r.name == "test-child"] == ["step one", "step two"]
+
+
+
+CALLER = """from numba import njit
+from pkg.callee import step
+
+@njit(cache=True)
+def run(x):
+    return step(x)
+"""
+CALLEE = """from numba import njit
+
+@njit(cache=True, inline="always")
+def step(x):
+    return x + {}
+"""
+RUN = ("import sys; from pathlib import Path; from imud.warm import drop_stale_cache; "
+       "drop = sys.argv[1] == 'drop'; removed = drop_stale_cache(Path('pkg').resolve()) if drop else 0; "
+       "from pkg.caller import run; print(removed, run(1.0))")
+
+
+def test_an_edit_of_an_inlined_callee_drops_the_stale_cache(tmp_path):
+    """numba checks a cached function against its own file only, so a change in a function it
+    inlines from another file (the core's steps in kernel.process_block) loads the old code;
+    drop_stale_cache keys the whole cache on all the package's jitted files."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "caller.py").write_text(CALLER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+
+    def run(mode, add):
+        (pkg / "callee.py").write_text(CALLEE.format(add))
+        out = subprocess.run([sys.executable, "-c", RUN, mode], cwd=tmp_path, env=env,
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        removed, value = out.stdout.split()
+        return int(removed), float(value)
+
+    assert run("keep", 1.0) == (0, 2.0)
+    assert run("keep", 5.0) == (0, 2.0)      # numba's own check: the old code, silently
+    removed, value = run("drop", 5.0)
+    assert removed > 0 and value == 6.0      # dropped and compiled again
+    assert run("drop", 5.0) == (0, 6.0)      # and kept while nothing changes
