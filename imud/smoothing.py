@@ -24,8 +24,9 @@ smoothed track has the segments the user sees) and writes columns of its own
    rest (in its own direction of time; a pass that has not rested yet: since
    its start) has P(a) = 1 - exp(-a / tau_acc), relative to that steady state.
    Weights w_f = P_b / (P_f + P_b) (1/2 at rest, 1 at a motion's start, 0 at
-   its end), q = nlerp(q_f, q_b, w_f) (the passes differ by a degree or so:
-   nlerp and slerp agree to second order).
+   its end), q = nlerp(q_f, q_b, 1 - w_f) (rotation.scalar.nlerp: the step from
+   q_f towards q_b; the passes differ by a degree or so: nlerp and slerp agree
+   to second order).
    **Per motion, the gyro alone where it is the better witness.** VQF's
    inclination follows the specific force low-passed with tau_acc, so a
    sustained acceleration (a robot's move of a few seconds) tilts both passes
@@ -81,17 +82,17 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from imud.core.jit import NJ
 from imud.core.vqf import vqf_heading, vqf_state, vqf_update
 from imud.rotation.arrays import (nlerp, quat_conj, quat_mul, quat_normalize, quat_rotate,
                                   shortest_arc)
 from imud.rotation.scalar import quat_integrate_gyr
 from imud.schema import FLAG_BAD_DT, FLAG_BAD_VALUE, IN_ACC, IN_GYR, IN_MAG, IN_T, OUT, SMOOTH_COLS
 
-_NJ = dict(cache=True, nogil=True, error_model="numpy")
 P_FLOOR = 1e-6   # relative variance of a pass at rest: only keeps the weights defined (0 / 0)
 
 
-@njit(**_NJ)
+@njit(**NJ)
 def _vqf_pass(p, c, s, gyr, acc, mag, use_mag, dt, q):
     """One VQF pass over the rows as given (forward, or reversed with the gyro negated), row i
     after the time step dt[i]; writes q (N, 4). (vqf_run steps by the nominal period.)"""
@@ -146,7 +147,7 @@ def pass_weights(t: np.ndarray, rest: np.ndarray, tau_acc: float) -> np.ndarray:
     return p_b / (p_f + p_b)
 
 
-@njit(**_NJ)
+@njit(**NJ)
 def _gyro_run(q0, gyr, dt, sign, q):
     """The gyro alone from q0 (row 0) over rows 1.. (row i after dt[i]; sign -1: rows in reversed
     time with the rate negated); writes q (N, 4)."""

@@ -43,7 +43,7 @@ from imud.rotation.scalar import (quat_exp_gyr, quat_mul, quat_renormalize, quat
 from imud.core.vqf_params import VQF_STATE
 from imud.core.jit import INLINE, NJ
 
-# Helpers that take record sub-arrays are inlined by numba itself: as a real
+# In this file, helpers that take record sub-arrays are INLINE: as a real
 # call each array goes over as seven words and the filter bank step (_lp, 17
 # channels a sample) cost ten times its arithmetic (measured). The larger
 # steps stay real calls: inlining them too gains ~4 % and doubles compile time.

@@ -17,7 +17,7 @@ import zlib
 
 import numpy as np
 
-from imud.core.pipeline import Core
+from imud.core.pipeline import STATE_ARRAYS, Core
 from imud.errors import ConfigError
 from imud.plain import plain
 
@@ -42,7 +42,8 @@ def import_core_state(core: Core, saved: dict) -> None:
         raise ConfigError(f"core state: saved at {str(saved.get('rate_hz'))[:40]} Hz, this "
                           f"core runs at {core.rate_hz} Hz")
     new = {}
-    for name, dst in core.get_state(calibration=True).items():
+    for name in ("calib", *STATE_ARRAYS):   # what get_state(calibration=True) gives, not copied
+        dst = getattr(core.arrays, name)
         src = saved["arrays"].get(name)
         src = src if isinstance(src, dict) else {}   # a forged file: named below
         descr = np.lib.format.dtype_to_descr(dst.dtype)   # plain: as JSON gives it back
