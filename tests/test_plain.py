@@ -23,3 +23,15 @@ def test_numpy_becomes_plain_python_and_nan_null_only_when_asked():
     assert finite["c"] == [None, None, -1.0]
     assert json.loads(json.dumps(finite, allow_nan=False))["a"] == [0, 1, 2]
     assert plain(np.float64(np.nan), finite=True) is None and plain("text") == "text"
+
+
+def test_dataclasses_and_sets_become_mappings_and_lists():
+    import dataclasses
+
+    @dataclasses.dataclass
+    class Info:
+        name: str
+        rate: np.float64
+
+    assert plain({"d": Info("imu0", np.float64(250.0)), "s": {np.int32(3)}}) == \
+        {"d": {"name": "imu0", "rate": 250.0}, "s": [3]}

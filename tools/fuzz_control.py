@@ -22,7 +22,6 @@ import json
 import logging
 import os
 import random
-import socket
 import sys
 import tempfile
 import threading
@@ -40,6 +39,7 @@ from imud.config import config_from_dict  # noqa: E402
 from imud.core.params import CoreParams  # noqa: E402
 from imud.daemon import Daemon  # noqa: E402
 from imud.daemon.commands import COMMANDS  # noqa: E402
+from imud.harness import free_port, wait_for  # noqa: E402
 
 CALIBRATION = REPO / "config" / "calibration" / "thesis-phidgets-imu1-kuka.yaml"
 KEYS = [f.name for f in CoreParams.__dataclass_fields__.values()]
@@ -48,17 +48,11 @@ HOSTILE = [10 ** 400, -10 ** 400, 2 ** 63, -1, 0, 1, 0.5, 1e308, -1e-300, True, 
            [[[[1]]]], "default", "nan", 1e400]
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
-
-
 class LiveDaemon:
     """A Daemon on two fake devices in a thread of this process."""
 
     def __init__(self, workdir: Path):
-        self.pub, self.ctl = free_endpoint(), free_endpoint()
+        self.pub, self.ctl = (f"tcp://127.0.0.1:{free_port()}" for _ in range(2))
         cfg = config_from_dict({
             "devices": [{"name": "imu0", "kind": "fake", "rate_hz": 250.0},
                         {"name": "imu1", "kind": "fake", "rate_hz": 100.0,
@@ -70,11 +64,8 @@ class LiveDaemon:
                                        daemon=True)
         self.thread.start()
         self.ctx = zmq.Context()
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            if self.d.control is not None and self.d.control._thread.is_alive():
-                break
-            time.sleep(0.1)
+        wait_for(lambda: self.d.control is not None and self.d.control._thread.is_alive(), 120,
+                 "the daemon's control socket", every=0.1)
         self.sock = None
 
     def params(self):

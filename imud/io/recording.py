@@ -33,7 +33,6 @@ first write error stops the writing and is handed to ``on_error`` at once
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import mmap
 import os
@@ -53,6 +52,7 @@ import numpy as np
 from imud.config import MAX_DEVICES, name_problem
 from imud.errors import ImudError, InputError
 from imud.io.samples import check_rate
+from imud.plain import plain
 from imud.ring import Block
 from imud.schema import IN_COLS, N_IN
 from imud.settings import bad_chars, brief
@@ -128,19 +128,9 @@ def decode_data(payload: bytes) -> Block:
 
 def _jsonable(info: dict) -> dict:
     try:
-        return json.loads(json.dumps(info, default=_json_default))
+        return json.loads(json.dumps(plain(info)))
     except (TypeError, ValueError) as exc:
         raise ValueError(f"device info is not JSON-able: {exc}") from None
-
-
-def _json_default(obj):
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, (np.ndarray, tuple, set)):
-        return list(obj.tolist() if isinstance(obj, np.ndarray) else obj)
-    if hasattr(obj, "__dataclass_fields__"):
-        return dataclasses.asdict(obj)
-    raise TypeError(f"{type(obj).__name__} is not JSON-able")
 
 
 def empty_block(n_extra: int = 0) -> Block:

@@ -113,10 +113,11 @@ from numba import njit
 from imud.warm import release_llvm_pages, warm
 from imud.core.params import CoreParams
 from imud.core.pipeline import Core
+from imud.procfs import memory_mib
 from imud.schema import N_IN
 
 def file_kib():
-    return int(next(l for l in open("/proc/self/status") if l.startswith("RssFile")).split()[1])
+    return int(memory_mib()["RssFile"] * 1024)
 
 warm(1)
 block = np.random.default_rng(0).normal(size=(500, N_IN))
