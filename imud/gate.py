@@ -55,6 +55,7 @@ import numpy as np
 from numba import njit
 
 from imud.native import name_os_thread, now_ns, poll, read, write
+from imud.security import LogLimiter
 
 log = logging.getLogger("imud.gate")
 
@@ -227,6 +228,7 @@ class Gate:
         self.budget = _Bucket(ALL_FRAMES_PER_S, 20 * RESUME_FRAMES, time.monotonic())   # all peers
         self._turn = 0
         self._current = None        # the peer being served (an unexpected error closes it)
+        self._said = LogLimiter()   # a peer reconnecting in a loop: a line a minute, not a flood
         # the pump's slots, rebuilt when a socket's wanted events change
         self._slots: list = []
         self._pfd = np.zeros(0, np.int64)
@@ -256,6 +258,15 @@ class Gate:
     def counters(self) -> dict:
         return dict(self.stats, peers=len(self.peers))
 
+    def _say(self, key, level: int, msg: str, *args, exc_info: bool = False) -> None:
+        """Log ``msg`` unless a line of ``key`` went out within REPEAT_LOG_S (imud.security:
+        a peer reconnecting in a loop must not flood the journal); the next line says how
+        many it stood for."""
+        quiet = self._said.due(key)
+        if quiet is not None:
+            log.log(level, msg + "%s", *args, f" ({quiet} more since the last such line)" if quiet else "",
+                    exc_info=exc_info)
+
     # ------------------------------------------------------------------ loop
     def _run(self) -> None:
         name_os_thread("imud-gate")
@@ -263,8 +274,9 @@ class Gate:
             try:
                 self._once()
             except Exception:   # a fault of ours must not end the data socket: its peer goes
-                log.exception("data socket gate: unexpected error; closing that connection")
                 peer = self._current
+                self._say(("fault", peer.host if peer is not None else None), logging.ERROR,
+                          "data socket gate: unexpected error; closing that connection", exc_info=True)
                 if peer is not None:
                     self._drop(peer)
                 self._dirty = True
@@ -366,7 +378,8 @@ class Gate:
                 inner = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
                 inner.connect(self.ipc_path)
             except OSError as exc:
-                log.warning("data socket: no connection to the publisher: %s", exc)
+                self._say(("publisher", None), logging.WARNING,
+                          "data socket: no connection to the publisher: %s", exc)
                 inner.close()
                 sock.close()
                 continue
@@ -422,7 +435,8 @@ class Gate:
             self._flush_peer(peer)
         except Refused as exc:
             self.stats["refused"] += 1
-            log.info("data socket: closed the connection of %s: %s", peer.host, exc)
+            self._say(("refused", peer.host), logging.INFO,
+                      "data socket: closed the connection of %s: %s", peer.host, exc)
             self._drop(peer)
             return
         except OSError:

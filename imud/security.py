@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import math
 import os
 import re
 import shutil
@@ -112,8 +113,34 @@ def apply_client(sock, curve: ClientCurve) -> None:
 
 
 log = logging.getLogger("imud.security")
-REPEAT_LOG_S = 60.0   # a refused client retries: say so once a minute per address and key
-MAX_SAID = 4096       # (address, key) pairs remembered for that at most: bounded memory
+REPEAT_LOG_S = 60.0   # a refused peer retries: say so once a minute per address (and key)
+MAX_SAID = 4096       # addresses (and keys) remembered for that at most: bounded memory
+
+
+class LogLimiter:
+    """Whether to log a line about ``key`` (an address, an address and a key) now: at most
+    once per ``every`` s for each key, so that a peer retrying in a loop cannot flood the
+    journal. :meth:`due` is None while it keeps quiet, else how many times it kept quiet
+    since it last spoke of that key. At most ``most`` keys are remembered (the quiet ones
+    are forgotten first), so a peer with many addresses or keys costs no more memory."""
+
+    def __init__(self, every: float = REPEAT_LOG_S, most: int = MAX_SAID):
+        self.every, self.most = every, most
+        self._said: dict = {}   # key -> [when last said, times asked since]
+
+    def due(self, key, now: float | None = None) -> int | None:
+        now = time.monotonic() if now is None else now
+        if len(self._said) >= self.most and key not in self._said:
+            self._said = {k: v for k, v in self._said.items() if now - v[0] < self.every}
+            if len(self._said) >= self.most:
+                self._said = {}
+        said = self._said.setdefault(key, [-math.inf, 0])
+        said[1] += 1
+        if now - said[0] < self.every:
+            return None
+        quiet = said[1] - 1
+        said[0], said[1] = now, 0
+        return quiet
 
 
 class _Authenticator(ThreadAuthenticator):
@@ -123,7 +150,7 @@ class _Authenticator(ThreadAuthenticator):
     def __init__(self, ctx):
         super().__init__(ctx)
         self._status = b""
-        self._said: dict[tuple[str, str], list] = {}
+        self._said = LogLimiter()
 
     def _send_zap_reply(self, request_id, status_code, status_text, user_id="anonymous"):
         self._status = status_code
@@ -136,18 +163,11 @@ class _Authenticator(ThreadAuthenticator):
             return
         address = msg[3].decode("utf-8", "replace")
         key = z85.encode(msg[6]).decode() if len(msg) > 6 and len(msg[6]) == 32 else "?"
-        now = time.monotonic()
-        if len(self._said) >= MAX_SAID:   # a peer trying many keys: forget the quiet ones
-            self._said = {k: v for k, v in self._said.items() if now - v[0] < REPEAT_LOG_S}
-            if len(self._said) >= MAX_SAID:
-                self._said = {}
-        said = self._said.setdefault((address, key), [0.0, 0])
-        said[1] += 1
-        if now - said[0] >= REPEAT_LOG_S:
-            again = f" ({said[1]} attempts in the last minute)" if said[1] > 1 else ""
+        quiet = self._said.due((address, key))
+        if quiet is not None:
+            again = f" ({quiet + 1} attempts in the last minute)" if quiet else ""
             log.warning("refused a client from %s: its CURVE public key %s is not in the "
                         "authorized keys%s", address or "?", key, again)
-            said[0], said[1] = now, 0
 
 
 def start_authenticator(ctx, curve: ServerCurve):

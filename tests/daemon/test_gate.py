@@ -3,6 +3,7 @@ spoken by hand, against a real Publisher in front of its XPUB."""
 
 from __future__ import annotations
 
+import logging
 import os
 import socket
 import stat
@@ -17,6 +18,7 @@ from imud import wire
 from imud.client import Subscriber
 from pubsub import first_message, until
 from imud.publisher import Publisher
+from imud.security import LogLimiter
 
 GREETING_30 = b"\xff" + bytes(8) + b"\x7f\x03\x00NULL" + bytes(16) + b"\x00" + bytes(31)
 READY_SUB = b"\x04\x19\x05READY\x0bSocket-Type\x00\x00\x00\x03SUB"
@@ -104,6 +106,26 @@ def test_what_a_subscriber_does_not_send_closes_that_connection_only(pub, what, 
     pub.rows("imu0", wire.RAW, np.zeros((1, 10)), 0, 1, 2)
     assert healthy.recv(2000) is not None
     healthy.close()
+
+
+def test_a_peer_refused_in_a_loop_is_counted_every_time_and_logged_once_a_minute(pub, caplog):
+    caplog.set_level(logging.INFO, logger="imud.gate")
+    for _ in range(50):
+        c = raw_peer(pub, b"GET / HTTP/1.1\r\nHost: x\r\n\r\n")
+        assert closed_by_gate(c)
+        c.close()
+    assert until(lambda: pub.gate.counters()["refused"] == 50)
+    said = [r.getMessage() for r in caplog.records if r.name == "imud.gate"]
+    assert len(said) == 1 and "closed the connection of 127.0.0.1" in said[0], said
+
+
+def test_a_log_limiter_speaks_once_per_interval_and_then_tells_how_often_it_kept_quiet():
+    said = LogLimiter(every=60.0, most=2)
+    assert said.due("a", 0.0) == 0
+    assert [said.due("a", t) for t in (1.0, 2.0, 59.0)] == [None, None, None]
+    assert said.due("a", 60.0) == 3 and said.due("a", 61.0) is None
+    assert said.due("b", 61.0) == 0 and said.due("c", 200.0) == 0   # the quiet ones forgotten
+    assert said.due("a", 201.0) == 0
 
 
 def test_a_flood_is_read_at_the_frame_rate_and_held_in_tcp(pub):
