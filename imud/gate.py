@@ -76,6 +76,10 @@ _READABLE = _IN | _ERR | _HUP         # recv tells which
 _EVENTS_KEEP = (1 << 48) - 1          # a struct pollfd word without its revents
 
 _CMD_PASS = {b"READY", b"PING", b"PONG", b"ERROR"}
+# accept(2): errors of the pending connection (it is gone, the next may be fine)
+_ACCEPT_GONE = {errno.ECONNABORTED, errno.EPROTO, errno.ENETDOWN, errno.EHOSTUNREACH,
+                errno.ENETUNREACH, errno.ENOPROTOOPT, errno.EHOSTDOWN, errno.ENONET,
+                errno.EOPNOTSUPP, errno.ETIMEDOUT, errno.EPERM}
 
 
 class Refused(Exception):
@@ -363,7 +367,11 @@ class Gate:
                 sock, addr = self.listener.accept()
             except (BlockingIOError, InterruptedError):
                 return
-            except OSError as exc:   # EMFILE and the like: no accepting for a second
+            except OSError as exc:
+                if exc.errno in _ACCEPT_GONE:
+                    continue   # that connection's own trouble: on to the next
+                # EMFILE, ENFILE, ENOBUFS, ENOMEM (or what never happens on a listener of
+                # ours, EBADF, EINVAL): no accepting for a second, rather than a busy loop
                 log.warning("data socket: accept failed, pausing 1 s: %s", exc)
                 self._listen_again = time.monotonic() + 1.0
                 self._dirty = True

@@ -3,6 +3,7 @@ spoken by hand, against a real Publisher in front of its XPUB."""
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
 import socket
@@ -171,6 +172,29 @@ def test_connections_beyond_the_limit_are_closed_at_once(pub, monkeypatch):
     for c in peers + [extra]:
         c.close()
     assert until(lambda: pub.gate.counters()["peers"] == 0)
+
+
+@pytest.mark.parametrize("err, pauses", [
+    (errno.ECONNABORTED, False), (errno.EPROTO, False), (errno.ETIMEDOUT, False),
+    (errno.EMFILE, True), (errno.ENFILE, True), (errno.ENOBUFS, True), (errno.ENOMEM, True),
+])
+def test_accept_pauses_for_want_of_resources_not_for_a_connection_gone_while_pending(err, pauses):
+    g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", set())
+    real, calls = g.listener, []
+
+    class Listener:
+        def accept(self):
+            calls.append(1)
+            raise OSError(err, os.strerror(err)) if len(calls) == 1 else BlockingIOError()
+
+    g.listener = Listener()
+    try:
+        g._accept()
+        assert (g._listen_again is not None) == pauses
+        assert len(calls) == (1 if pauses else 2)   # a connection gone: on to the next at once
+    finally:
+        g.listener = real
+        g.close()
 
 
 def test_bind_addresses_like_libzmq():
