@@ -200,13 +200,13 @@ class _Peer:
 class Gate:
     """Listens on ``host``:``port`` and serves each peer through the XPUB at ``ipc_path``.
 
-    ``prefixes``: every prefix of every topic (None: any prefix passes).
+    ``prefixes``: every prefix of every topic; no other passes.
     Counters (``counters()``): peers now, accepted, refused (connections closed
     for what the peer sent or for the limits), subscriptions passed and dropped,
     throttled (times a peer had to wait for its tokens).
     """
 
-    def __init__(self, host: str, port: int, ipc_path: str, prefixes: set[bytes] | None):
+    def __init__(self, host: str, port: int, ipc_path: str, prefixes: set[bytes]):
         family, addr = bind_address(host)
         self.listener = socket.socket(family, socket.SOCK_STREAM)
         self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -565,7 +565,7 @@ class Gate:
             self._subscription(peer, body[0] == 1, body[1:], raw, now)
 
     def _subscription(self, peer: _Peer, subscribe: bool, prefix: bytes, raw, now: float) -> None:
-        if self.prefixes is not None and prefix not in self.prefixes:
+        if prefix not in self.prefixes:
             self.stats["dropped"] += 1           # matches nothing this daemon sends
             return
         if subscribe:

@@ -66,19 +66,18 @@ LAST_VALUE_GAP_S = 0.1    # s: shortest time between two rounds of last values f
 
 class Publisher:
     def __init__(self, ctx: zmq.Context, endpoint: str, sndhwm: int, curve=None,
-                 simulated: set[str] | frozenset = frozenset(), devices=None, gate: bool = True):
+                 simulated: set[str] | frozenset = frozenset(), *, devices, gate: bool = True):
         self.sock = ctx.socket(zmq.XPUB)
         self.sock.linger = 0
         self.sock.sndhwm = sndhwm
         self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)
         self.sock.setsockopt(zmq.XPUB_MANUAL, 1)
-        # every prefix of every topic this daemon can send (None: any, for a publisher of
-        # unknown devices): the subscriptions worth applying, here and in the gate
-        topics = [] if devices is None else \
-            [wire.topic(d, k) for d in devices for k in wire.KIND_NAMES if k != wire.HEARTBEAT] + \
+        # every prefix of every topic this daemon can send (``devices``: the names of its
+        # devices, always given, so no peer's prefix is let through unchecked): the
+        # subscriptions worth applying, here and in the gate
+        topics = [wire.topic(d, k) for d in devices for k in wire.KIND_NAMES if k != wire.HEARTBEAT] + \
             [wire.topic(wire.HEARTBEAT_DEVICE, wire.HEARTBEAT)]
-        self.prefixes = None if devices is None else \
-            {t[:k] for t in topics for k in range(len(t) + 1)}
+        self.prefixes = {t[:k] for t in topics for k in range(len(t) + 1)}
         self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_SUBSCRIPTION)
         if curve is not None:
             apply_server(self.sock, curve)
@@ -177,7 +176,7 @@ class Publisher:
                 break
             n += 1
             prefix = msg[1:]
-            if self.prefixes is not None and prefix not in self.prefixes:
+            if prefix not in self.prefixes:
                 pass   # matches nothing this daemon sends: never into the trie
             elif msg[:1] == b"\x00":
                 self.sock.setsockopt(zmq.UNSUBSCRIBE, prefix)   # the last message's peer

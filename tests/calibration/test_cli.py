@@ -152,7 +152,7 @@ def _publisher(data, stop, endpoint_box, speed=10.0, block=25):
     from imud.publisher import Publisher
 
     ctx = zmq.Context.instance()
-    pub = Publisher(ctx, "tcp://127.0.0.1:*", 100000)
+    pub = Publisher(ctx, "tcp://127.0.0.1:*", 100000, devices=["imu0"])
     endpoint_box.append(pub.endpoint)
     period = data[1, 0] - data[0, 0]
     span = data[-1, 0] - data[0, 0] + period

@@ -167,7 +167,7 @@ class FakeDaemonPub(threading.Thread):
     def run(self):
         from imud.publisher import Publisher
         ctx = zmq.Context()
-        pub = Publisher(ctx, "tcp://127.0.0.1:*", 10000)
+        pub = Publisher(ctx, "tcp://127.0.0.1:*", 10000, devices=self.devices)
         self.endpoint = pub.endpoint
         self.ready.set()
         seq = 0

@@ -438,7 +438,7 @@ def test_last_values_are_the_last_message_sent_per_topic(ctx):
 
 
 def test_a_late_subscriber_gets_the_native_last_values_through_the_publisher(ctx):
-    pub = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=1000)
+    pub = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=1000, devices=["imu0"])
     wake = Wake()
     try:
         ring, core = Ring(256, wake=wake), Core(CoreParams(), RATE)

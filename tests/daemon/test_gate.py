@@ -208,10 +208,10 @@ def test_bind_addresses_like_libzmq():
 def test_ipc_and_pub_gate_off_bind_the_xpub_itself(tmp_path):
     ctx = zmq.Context()
     try:
-        p = Publisher(ctx, f"ipc://{tmp_path}/pub", sndhwm=10)
+        p = Publisher(ctx, f"ipc://{tmp_path}/pub", sndhwm=10, devices=["imu0"])
         assert p.gate is None and p.endpoint == f"ipc://{tmp_path}/pub" and "gate" not in p.counters()
         p.close()
-        p = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=10, gate=False)   # daemon.pub_gate: false
+        p = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=10, devices=["imu0"], gate=False)   # daemon.pub_gate: false
         assert p.gate is None and "gate" not in p.counters()
         with Subscriber(p.endpoint, topics=("imud/",)) as sub:
             assert until(lambda: p.subscriptions == 1, pub=p)

@@ -24,7 +24,7 @@ def ctx():
 
 
 def test_stalled_subscriber_is_dropped_to_and_a_reader_loses_nothing(ctx):
-    pub = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=1000)
+    pub = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=1000, devices=["imu0"])
     stalled = Subscriber(pub.endpoint, ctx=ctx, rcvhwm=1, rcvbuf=2048)
     reader = Subscriber(pub.endpoint, ctx=ctx)
     assert until(lambda: pub.subscriptions == 2, pub=pub)
@@ -51,7 +51,7 @@ def test_stalled_subscriber_is_dropped_to_and_a_reader_loses_nothing(ctx):
 
 
 def test_new_subscription_gets_the_last_value_flagged(ctx):
-    pub = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=100)
+    pub = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=100, devices=["imu0", "imu1"])
     pub.json("imu0", wire.STATUS, {"state": "streaming"})
     pub.json("imu1", wire.STATUS, {"state": "disconnected"})
     sub = Subscriber(pub.endpoint, topics=("imud/imu1/",), ctx=ctx)

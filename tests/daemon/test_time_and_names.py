@@ -71,7 +71,7 @@ def test_raw_extra_columns_have_their_names_for_a_raw_only_subscriber():
     """The Xsens's own quaternion was extra0..extra3 in pipe and Subscriber (issue 13)."""
     ctx = zmq.Context()
     try:
-        pub = Publisher(ctx, "tcp://127.0.0.1:*", 1000)
+        pub = Publisher(ctx, "tcp://127.0.0.1:*", 1000, devices=["mti", "other"])
         names = wire.COLUMNS[wire.RAW] + ["dev_qw", "dev_qx", "dev_qy", "dev_qz"]
         pub.json("mti", wire.STATUS, {"device": "mti", "state": "streaming", "raw_columns": names})
         sub = Subscriber(pub.endpoint, topics=("imud/mti/raw",), ctx=ctx)
