@@ -335,6 +335,10 @@ class Consumer:
         """Topics that have had a message from here."""
         return sum(1 for h in self.py["hdrs"] if h[1] >= 0)
 
+    def last_topics(self) -> list:
+        """The topics of :meth:`last_values`, without copying their messages."""
+        return [t for t, h in zip(self.topic_names, self.py["hdrs"]) if h[1] >= 0]
+
     def last_values(self):
         """(topic, header, payload) of the last message of each topic sent from here."""
         for i, topic in enumerate(self.topic_names):

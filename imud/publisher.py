@@ -156,6 +156,10 @@ class Publisher:
             last += [(t, (h, p)) for t, h, p in self.native.last_values()]
         return last
 
+    def _last_topics(self) -> list:
+        """The topics of _last_values(), without copying their messages."""
+        return list(self._last) + (self.native.last_topics() if self.native is not None else [])
+
     def poll_subscriptions(self) -> None:
         """Answer new subscriptions with the last value of each matching topic (bounded
         work per call: see the module's docstring)."""
@@ -165,7 +169,7 @@ class Publisher:
             self._answer(time.monotonic())
 
     def _read_subscriptions(self) -> None:
-        recv, asked = self.sock.recv, self._asked
+        recv, asked, prefixes = self.sock.recv, self._asked, self.prefixes
         topics = None
         end = time.perf_counter() + SUB_BUDGET_S
         n = 0
@@ -175,18 +179,16 @@ class Publisher:
             except zmq.Again:
                 break
             n += 1
-            prefix = msg[1:]
-            if prefix not in self.prefixes:
-                pass   # matches nothing this daemon sends: never into the trie
-            elif msg[:1] == b"\x00":
-                self.sock.setsockopt(zmq.UNSUBSCRIBE, prefix)   # the last message's peer
-            elif msg[:1] == b"\x01":
-                self.sock.setsockopt(zmq.SUBSCRIBE, prefix)
-            if msg[:1] == b"\x01":
+            sub, prefix = msg[:1] == b"\x01", msg[1:]
+            if sub:
                 self.subscriptions += 1
-                if prefix not in asked:
+            # a prefix no topic has matches nothing this daemon sends: never into the trie;
+            # neither does what is not a subscription or a cancel (a data message of an XSUB)
+            if prefix in prefixes and (sub or msg[:1] == b"\x00"):
+                self.sock.setsockopt(zmq.SUBSCRIBE if sub else zmq.UNSUBSCRIBE, prefix)   # the last message's peer
+                if sub and prefix not in asked:
                     if topics is None:
-                        topics = [t for t, _ in self._last_values()]
+                        topics = self._last_topics()
                     # only a prefix that some topic has gets a round (and a slot here)
                     if any(t.startswith(prefix) for t in topics):
                         asked[prefix] = None

@@ -413,7 +413,7 @@ def test_history_half_full_returns_and_overflow_is_counted(ctx):
 def test_last_values_are_the_last_message_sent_per_topic(ctx):
     r = Rig(ctx, names=("imu0", "imu1"))
     try:
-        assert list(r.consumer.last_values()) == []
+        assert list(r.consumer.last_values()) == [] and r.consumer.last_topics() == []
         sub = r.subscriber()
         x = samples()
         for i0, k in ((0, 30), (30, 7), (37, 55)):
@@ -428,6 +428,7 @@ def test_last_values_are_the_last_message_sent_per_topic(ctx):
         last = {bytes(f[0]): (bytes(f[1]), bytes(f[2])) for f in frames}
         got = list(r.consumer.last_values())
         assert [t for t, _, _ in got] == [wire.topic("imu0", k) for k in C.KINDS]  # imu1: none
+        assert r.consumer.last_topics() == [t for t, _, _ in got]
         for topic, header, payload in got:
             assert len(header) == wire.HEADER.size == 64
             assert (header, payload) == last[topic]
