@@ -55,6 +55,7 @@ import numpy as np
 from numba import njit
 
 from imud.native import name_os_thread, now_ns, poll, read, write
+from imud.ring import Wake
 from imud.security import LogLimiter
 
 log = logging.getLogger("imud.gate")
@@ -225,7 +226,7 @@ class Gate:
         self.peers: dict[socket.socket, _Peer] = {}
         self.per_host: dict[str, int] = {}
         self.stats = dict(peers=0, accepted=0, refused=0, passed=0, dropped=0, throttled=0)
-        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake = Wake()         # close() ends the pump's poll with it
         self._stop = False
         self._listen_again = None   # when accepting resumes after a failed accept
         self._throttled: set[_Peer] = set()
@@ -249,15 +250,15 @@ class Gate:
     def close(self) -> None:
         self._stop = True
         try:
-            self._wake_w.send(b"x")
+            self._wake.set()
         except OSError:
             pass
         if self.thread.is_alive():
             self.thread.join(2.0)
         for p in list(self.peers.values()):
             self._drop(p)
-        for s in (self.listener, self._wake_r, self._wake_w):
-            s.close()
+        self.listener.close()
+        self._wake.close()
 
     def counters(self) -> dict:
         return dict(self.stats, peers=len(self.peers))
@@ -304,7 +305,7 @@ class Gate:
             elif what == "listener":
                 self._accept()
             elif what == "wake":
-                self._wake_r.recv(64)
+                self._wake.clear()
             elif what[0].sock in self.peers:
                 self._serve(what[0], what[1], int(self._res[1]))
         now = time.monotonic()
@@ -335,7 +336,7 @@ class Gate:
 
         if self._listen_again is None:
             add("listener", self.listener.fileno(), _IN)
-        add("wake", self._wake_r.fileno(), _IN)
+        add("wake", self._wake.fd, _IN)
         for peer in self.peers.values():
             if peer.mask_peer:
                 add((peer, "peer"), peer.sock.fileno(), peer.mask_peer)
