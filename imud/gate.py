@@ -414,27 +414,11 @@ class Gate:
                 self._drop(peer)
                 return
             if data and side == "inner":
-                if peer.from_inner >= _GREETING and peer.sent == len(peer.to_peer):
-                    self._pass_through(peer, data)   # the rows' path: nothing else to do
-                    return
                 peer.to_peer += data
                 peer.from_inner = min(_GREETING, peer.from_inner + len(data))
             elif data:
                 peer.inbuf += data
         self._step(peer)
-
-    def _pass_through(self, peer: _Peer, data: bytes) -> None:
-        """The XPUB's bytes straight on to a peer that has nothing waiting."""
-        try:
-            n = peer.sock.send(data)
-        except (BlockingIOError, InterruptedError):
-            n = 0
-        except OSError:
-            self._drop(peer)
-            return
-        if n < len(data):
-            peer.to_peer += memoryview(data)[n:]
-            self._arm(peer)
 
     def _step(self, peer: _Peer) -> None:
         """Parse what waits, send what can go, and set what to wait for."""
