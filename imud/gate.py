@@ -503,8 +503,8 @@ class Gate:
                 return
             del buf[:_GREETING]
             peer.greeted = True
-        if peer.from_inner < _GREETING:
-            return
+        if peer.from_inner < _GREETING or peer.throttled:
+            return   # a throttled peer's frames wait for its turn (_once), counted once
         pos, now = 0, time.monotonic()
         mine, all_ = peer.bucket, self.budget
         mine.refill(now)

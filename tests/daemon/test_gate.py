@@ -162,6 +162,24 @@ def test_a_flood_is_read_at_the_frame_rate_and_held_in_tcp(pub):
     c.close()
 
 
+def test_a_throttled_peers_frames_wait_for_its_turn_and_its_wait_counts_once():
+    g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", {b"imud/"})
+    try:
+        peer = gate_mod._Peer(None, None, "192.0.2.1", time.monotonic())
+        peer.greeted, peer.greeted_n = True, gate_mod._GREETING
+        peer.from_inner = gate_mod._GREETING
+        peer.inbuf += frame(b"\x01imud/") * 3
+        peer.bucket.tokens = 0.0                  # out of tokens: throttled
+        g._parse(peer)
+        assert peer.throttled and g.stats["throttled"] == 1 and len(peer.inbuf) == 3 * 8
+        peer.bucket.tokens = peer.bucket.burst   # tokens again, but not its turn yet
+        for _ in range(5):                        # more of the XPUB's bytes for it, say
+            g._parse(peer)
+        assert g.stats["throttled"] == 1 and len(peer.inbuf) == 3 * 8 and not peer.to_inner
+    finally:
+        g.close()
+
+
 def test_connections_beyond_the_limit_are_closed_at_once(pub, monkeypatch):
     monkeypatch.setattr(gate_mod, "MAX_PEERS", 3)
     peers = [raw_peer(pub) for _ in range(3)]
