@@ -180,7 +180,7 @@ def pump(pfd, to, buf, res, deadline_ns, ts):
 
 
 class _Peer:
-    __slots__ = ("sock", "inner", "host", "inbuf", "to_inner", "to_peer", "sent", "greeted", "greeted_n", "from_inner",
+    __slots__ = ("sock", "inner", "host", "inbuf", "to_inner", "to_peer", "sent", "greeted_n", "from_inner",
                  "bucket", "throttled", "subs", "mask_peer", "mask_inner", "fast")
 
     def __init__(self, sock, inner, host, now):
@@ -189,7 +189,7 @@ class _Peer:
         self.to_inner = bytearray()    # parsed frames that pass, for the XPUB
         self.to_peer = bytearray()     # the XPUB's bytes for the peer, from ``sent`` on
         self.sent = 0
-        self.greeted, self.greeted_n = False, 0   # greeting done; its bytes passed so far
+        self.greeted_n = 0                        # the greeting's bytes passed so far (_GREETING: done)
         self.from_inner = 0                       # bytes the XPUB sent (counted to its greeting)
         self.bucket = _Bucket(FRAMES_PER_S, 2 * RESUME_FRAMES, now)
         self.throttled = False                    # out of tokens: not read until RESUME_FRAMES
@@ -225,7 +225,7 @@ class Gate:
         self.prefixes = prefixes
         self.peers: dict[socket.socket, _Peer] = {}
         self.per_host: dict[str, int] = {}
-        self.stats = dict(peers=0, accepted=0, refused=0, passed=0, dropped=0, throttled=0)
+        self.stats = dict(accepted=0, refused=0, passed=0, dropped=0, throttled=0)
         self._wake = Wake()         # close() ends the pump's poll with it
         self._stop = False
         self._listen_again = None   # when accepting resumes after a failed accept
@@ -261,7 +261,7 @@ class Gate:
         self._wake.close()
 
     def counters(self) -> dict:
-        return dict(self.stats, peers=len(self.peers))
+        return dict(peers=len(self.peers), **self.stats)
 
     def _say(self, key, level: int, msg: str, *args, exc_info: bool = False) -> None:
         """Log ``msg`` unless a line of ``key`` went out within REPEAT_LOG_S (imud.security:
@@ -360,7 +360,7 @@ class Gate:
             waits.append(w if w > 0.0 else min(p.bucket.wait(now, RESUME_FRAMES) for p in self._throttled))
         if self._listen_again is not None:
             waits.append(self._listen_again - now)
-        return max(0.001, min(waits)) if waits else None
+        return max(0.001, min(waits))
 
     def _accept(self) -> None:
         while True:
@@ -486,7 +486,7 @@ class Gate:
     # -------------------------------------------------------------- parsing
     def _parse(self, peer: _Peer) -> None:
         buf = peer.inbuf
-        if not peer.greeted:
+        if peer.greeted_n < _GREETING:
             # libzmq's pace (it closes a connection that sends it all at once): the
             # signature, the rest once the XPUB's signature and version are back, the
             # frames once its whole greeting is; checked as far as it has come
@@ -502,7 +502,6 @@ class Gate:
             if peer.greeted_n < _GREETING:
                 return
             del buf[:_GREETING]
-            peer.greeted = True
         if peer.from_inner < _GREETING or peer.throttled:
             return   # a throttled peer's frames wait for its turn (_once), counted once
         pos, now = 0, time.monotonic()

@@ -166,8 +166,7 @@ def test_a_throttled_peers_frames_wait_for_its_turn_and_its_wait_counts_once():
     g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", {b"imud/"})
     try:
         peer = gate_mod._Peer(None, None, "192.0.2.1", time.monotonic())
-        peer.greeted, peer.greeted_n = True, gate_mod._GREETING
-        peer.from_inner = gate_mod._GREETING
+        peer.greeted_n = peer.from_inner = gate_mod._GREETING
         peer.inbuf += frame(b"\x01imud/") * 3
         peer.bucket.tokens = 0.0                  # out of tokens: throttled
         g._parse(peer)
