@@ -60,7 +60,8 @@ from imud.security import LogLimiter
 
 log = logging.getLogger("imud.gate")
 
-MAX_FRAME = 1024          # bytes of a frame's body a peer may send (a READY with metadata ~100)
+MAX_FRAME = 1024          # bytes of a frame's body a peer may send (a READY with metadata ~100),
+                          # here and at the XPUB (imud.publisher: ZMQ_MAXMSGSIZE; CURVE's handshake ~300-600)
 FRAMES_PER_S = 1000       # frames read per second and peer (a client subscribes a few times)
 ALL_FRAMES_PER_S = 10000  # frames read per second from all peers (~3 % of a CPU)
 RESUME_FRAMES = 100       # a throttled peer is read again once this many frames are due (10 wakes/s)

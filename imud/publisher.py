@@ -21,7 +21,7 @@ CURVE the network talks to the gate (imud.gate), and the XPUB listens on a
 private ipc:// path behind it: libzmq keeps every prefix a peer sends in a
 trie, in the thread that sends the rows, and only the gate can keep a
 flood of them from it. Here, and alone where there is no gate (ipc://,
-CURVE): a frame longer than ``MAX_SUBSCRIPTION`` bytes ends that peer's
+CURVE): a frame longer than ``imud.gate.MAX_FRAME`` bytes ends that peer's
 connection in libzmq (ZMQ_MAXMSGSIZE); one pass reads at most
 ``SUB_BUDGET_S`` of subscriptions, so a flood never holds up the rows; equal
 prefixes of one pass are answered once, and a prefix gets at most one round
@@ -48,7 +48,7 @@ import numpy as np
 import zmq
 
 from imud import wire
-from imud.gate import Gate, private_ipc_path
+from imud.gate import MAX_FRAME, Gate, private_ipc_path
 from imud.security import apply_server, split_tcp
 
 log = logging.getLogger("imud.publisher")
@@ -58,8 +58,6 @@ _LAST = int(zmq.NOBLOCK)
 _F8 = np.dtype("<f8")
 _pack = wire.HEADER.pack
 
-MAX_SUBSCRIPTION = 1024   # bytes of any frame a peer sends (a subscription; the CURVE handshake
-                          # needs ~300-600); longer: libzmq ends that connection
 SUB_BUDGET_S = 0.005      # s of subscription reading per pass of the consumer
 LAST_VALUE_GAP_S = 0.1    # s: shortest time between two rounds of last values for one prefix
 
@@ -78,7 +76,7 @@ class Publisher:
         topics = [wire.topic(d, k) for d in devices for k in wire.KIND_NAMES if k != wire.HEARTBEAT] + \
             [wire.topic(wire.HEARTBEAT_DEVICE, wire.HEARTBEAT)]
         self.prefixes = {t[:k] for t in topics for k in range(len(t) + 1)}
-        self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_SUBSCRIPTION)
+        self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_FRAME)   # longer: libzmq ends that connection
         if curve is not None:
             apply_server(self.sock, curve)
         # without CURVE any peer may connect to a tcp:// endpoint: the gate (imud.gate) stands
@@ -185,7 +183,8 @@ class Publisher:
             # a prefix no topic has matches nothing this daemon sends: never into the trie;
             # neither does what is not a subscription or a cancel (a data message of an XSUB)
             if prefix in prefixes and (sub or msg[:1] == b"\x00"):
-                self.sock.setsockopt(zmq.SUBSCRIBE if sub else zmq.UNSUBSCRIBE, prefix)   # the last message's peer
+                # for the peer of the message just read (ZMQ_XPUB_MANUAL)
+                self.sock.setsockopt(zmq.SUBSCRIBE if sub else zmq.UNSUBSCRIBE, prefix)
                 if sub and prefix not in asked:
                     if topics is None:
                         topics = self._last_topics()
