@@ -56,7 +56,7 @@ from numba import njit
 
 from imud.native import name_os_thread, now_ns, poll, read, write
 from imud.ring import Wake
-from imud.security import LogLimiter
+from imud.security import LogLimiter, is_loopback_host
 
 log = logging.getLogger("imud.gate")
 
@@ -86,13 +86,6 @@ _ACCEPT_GONE = {errno.ECONNABORTED, errno.EPROTO, errno.ENETDOWN, errno.EHOSTUNR
 
 class Refused(Exception):
     """The peer sent what a subscriber does not: its connection is closed."""
-
-
-def _loopback(host: str) -> bool:
-    try:
-        return ipaddress.ip_address(host.split("%")[0]).is_loopback
-    except ValueError:
-        return False
 
 
 def bind_address(host: str) -> tuple[int, str]:
@@ -380,7 +373,7 @@ class Gate:
                 return
             host = addr[0]
             if len(self.peers) >= MAX_PEERS or (self.per_host.get(host, 0) >= MAX_PEERS_PER_HOST
-                                                and not _loopback(host)):
+                                                and not is_loopback_host(host)):
                 self.stats["refused"] += 1
                 sock.close()
                 continue

@@ -218,12 +218,15 @@ def is_loopback(endpoint: str) -> bool:
     if endpoint.startswith(("ipc://", "inproc://")):
         return True
     hp = split_tcp(endpoint)
-    if hp is None:
-        return False
-    host = hp[0]
+    return hp is not None and is_loopback_host(hp[0])
+
+
+def is_loopback_host(host: str) -> bool:
+    """True for an address in 127.0.0.0/8, ::1 (an IPv6 zone after ``%`` aside) and
+    ``localhost``: an endpoint's host, or a peer's address from accept."""
     if host == "localhost":
         return True
     try:
-        return ipaddress.ip_address(host).is_loopback
+        return ipaddress.ip_address(host.split("%")[0]).is_loopback
     except ValueError:
         return False

@@ -19,7 +19,7 @@ from imud import wire
 from imud.client import Subscriber
 from pubsub import first_message, until
 from imud.publisher import Publisher
-from imud.security import LogLimiter
+from imud.security import LogLimiter, is_loopback_host
 
 GREETING_30 = b"\xff" + bytes(8) + b"\x7f\x03\x00NULL" + bytes(16) + b"\x00" + bytes(31)
 READY_SUB = b"\x04\x19\x05READY\x0bSocket-Type\x00\x00\x00\x03SUB"
@@ -212,6 +212,14 @@ def test_accept_pauses_for_want_of_resources_not_for_a_connection_gone_while_pen
     finally:
         g.listener = real
         g.close()
+
+
+@pytest.mark.parametrize("host, local", [
+    ("127.0.0.1", True), ("127.3.2.1", True), ("::1", True), ("::1%lo", True), ("localhost", True),
+    ("192.0.2.1", False), ("fe80::1%eth0", False), ("::", False), ("eth0", False),
+])
+def test_the_per_host_limit_spares_this_hosts_own_addresses_only(host, local):
+    assert is_loopback_host(host) is local
 
 
 def test_bind_addresses_like_libzmq():
