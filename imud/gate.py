@@ -398,8 +398,11 @@ class Gate:
     # ------------------------------------------------------------- one peer
     def _serve(self, peer: _Peer, side: str, mask: int) -> None:
         if mask & _READABLE:
+            # at most _CHUNK of the peer's bytes wait here unparsed (docs/protocol.md, "Limits");
+            # with none to spare it was not asked for more (_arm): a hang-up or an error came
+            room = _CHUNK if side == "inner" else _CHUNK - len(peer.inbuf)
             try:
-                data = (peer.inner if side == "inner" else peer.sock).recv(_CHUNK)
+                data = (peer.inner if side == "inner" else peer.sock).recv(room) if room > 0 else b""
             except (BlockingIOError, InterruptedError):
                 data = None
             except OSError:

@@ -179,6 +179,31 @@ def test_a_throttled_peers_frames_wait_for_its_turn_and_its_wait_counts_once():
         g.close()
 
 
+def test_a_peers_unparsed_bytes_stay_within_64_kib():
+    """docs/protocol.md, "Limits": nothing is buffered for a peer beyond 64 KiB."""
+    g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", {b"imud/"})
+    mine, theirs = socket.socketpair()
+    try:
+        theirs.setblocking(False)
+        sent = 0
+        while sent < 2 * gate_mod._CHUNK:
+            try:
+                sent += theirs.send(bytes(4096))
+            except BlockingIOError:
+                break
+        assert sent > gate_mod._CHUNK
+        peer = gate_mod._Peer(mine, socket.socket(socket.AF_UNIX), "192.0.2.1", time.monotonic())
+        peer.greeted_n = peer.from_inner = gate_mod._GREETING
+        peer.throttled = True                     # its frames wait: the bytes pile up
+        peer.inbuf += bytes(gate_mod._CHUNK - 100)
+        g.peers[mine] = peer
+        g._serve(peer, "peer", gate_mod._IN)
+        assert len(peer.inbuf) == gate_mod._CHUNK and not peer.mask_peer & gate_mod._IN
+    finally:
+        g.close()                                 # closes the peer's sockets too
+        theirs.close()
+
+
 def test_connections_beyond_the_limit_are_closed_at_once(pub, monkeypatch):
     monkeypatch.setattr(gate_mod, "MAX_PEERS", 3)
     peers = [raw_peer(pub) for _ in range(3)]
