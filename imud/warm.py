@@ -216,8 +216,12 @@ def warm_in_child(n_devices: int, stop=None, argv=None, notify=None, log=None) -
                              text=True)
     reader = None
     if log is not None:
-        reader = threading.Thread(target=lambda: [log.info("%s", line.rstrip()) for line in child.stdout],
-                                  name="imud-warm-log", daemon=True)
+        def forward():   # the child's lines into the daemon's log, until the child closes its end
+            with child.stdout:
+                for line in child.stdout:
+                    log.info("%s", line.rstrip())
+
+        reader = threading.Thread(target=forward, name="imud-warm-log", daemon=True)
         reader.start()
     stop = stop or threading.Event()
     extended = -EXTEND_EVERY_S

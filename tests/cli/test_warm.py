@@ -100,6 +100,22 @@ def test_stop_kills_the_compiling_child_at_once(tmp_path):
         os.kill(pid, 0)                              # killed and reaped
 
 
+def test_the_childs_lines_go_to_the_log_and_its_pipe_is_closed(monkeypatch, caplog):
+    children = []
+
+    class Popen(W.subprocess.Popen):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            children.append(self)
+
+    monkeypatch.setattr(W.subprocess, "Popen", Popen)
+    with caplog.at_level(logging.INFO, "test"):
+        W.warm_in_child(1, None, [sys.executable, "-c", "print('step one'); print('step two')"],
+                        log=logging.getLogger("test"))
+    assert [r.getMessage() for r in caplog.records if r.name == "test"] == ["step one", "step two"]
+    assert children[0].stdout.closed
+
+
 def test_a_failing_child_is_an_error():
     from imud.errors import ImudError
 
