@@ -91,9 +91,9 @@ class Publisher:
             try:
                 self.sock.bind("ipc://" + path)
                 self.gate = Gate(hp[0], 0 if hp[1] == "*" else int(hp[1]), path, self.prefixes)
-            except (OSError, zmq.ZMQError) as exc:
+            except (OSError, zmq.ZMQError):   # the gate's bind is Python's: an OSError
                 self.close()
-                raise zmq.ZMQError(getattr(exc, "errno", None) or 0, str(exc)) from None
+                raise
             self.endpoint = self.gate.endpoint
             self.gate.start()
         # devices whose messages carry FLAG_SIMULATED; the heartbeat does when any does

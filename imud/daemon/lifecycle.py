@@ -152,7 +152,7 @@ class Daemon:
             self.pub = Publisher(self.ctx, d.pub_endpoint, d.sndhwm,
                                  curve if d.curve_data else None, simulated,
                                  devices=[r.name for r in self.runners], gate=d.pub_gate)
-        except zmq.ZMQError as exc:
+        except (zmq.ZMQError, OSError) as exc:   # OSError: the gate's listener (imud.gate)
             raise ImudError(f"daemon.pub_endpoint: cannot bind {d.pub_endpoint}: {exc}") from None
         try:
             self.control = ControlServer(self.ctx, d.ctl_endpoint, self.wake, curve,
