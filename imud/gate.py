@@ -69,6 +69,7 @@ REPEAT_GAP_S = 0.1        # s between two passes of one prefix on one connection
 OUT_LIMIT = 1 << 20       # bytes waiting for one peer before its XPUB connection is not read
 MAX_PEERS = 128           # 3 descriptors each (the gate's two, the XPUB's one)
 MAX_PEERS_PER_HOST = 32
+STOP_WAIT_S = 2.0         # close() waits this long for the thread
 _CHUNK = 1 << 16
 _GREETING = 64
 _SIGNATURE = 10
@@ -248,7 +249,11 @@ class Gate:
         except OSError:
             pass
         if self.thread.is_alive():
-            self.thread.join(2.0)
+            self.thread.join(STOP_WAIT_S)
+            if self.thread.is_alive():   # its sockets are still in use: closing them under it
+                log.warning("data socket gate: its thread did not stop within %g s; its "
+                            "connections are left to the end of the process", STOP_WAIT_S)
+                return
         for p in list(self.peers.values()):
             self._drop(p)
         self.listener.close()

@@ -8,6 +8,7 @@ import logging
 import os
 import socket
 import stat
+import threading
 import time
 
 import numpy as np
@@ -245,6 +246,27 @@ def test_accept_pauses_for_want_of_resources_not_for_a_connection_gone_while_pen
 ])
 def test_the_per_host_limit_spares_this_hosts_own_addresses_only(host, local):
     assert is_loopback_host(host) is local
+
+
+def test_close_leaves_a_gate_thread_that_does_not_stop_its_sockets(monkeypatch, caplog):
+    monkeypatch.setattr(gate_mod, "STOP_WAIT_S", 0.1)
+    g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", set())
+    stuck, release = threading.Event(), threading.Event()
+
+    def once():
+        stuck.set()
+        release.wait(10)
+
+    g._once = once
+    g.start()
+    assert stuck.wait(5)
+    with caplog.at_level(logging.WARNING, "imud.gate"):
+        g.close()
+    assert "did not stop" in caplog.text and g.listener.fileno() >= 0   # not closed under it
+    release.set()
+    g.thread.join(5)
+    g.close()                                     # stopped now: closed
+    assert g.listener.fileno() == -1
 
 
 def test_bind_addresses_like_libzmq():
