@@ -82,9 +82,10 @@ def test_subscriptions_are_applied_by_hand_and_only_for_the_daemons_topics(ctx, 
     assert got is not None and got.topic == "imud/imu0/status"
     assert other.recv(300) is None
     wanted.sock.setsockopt(zmq.UNSUBSCRIBE, b"imud/imu0/st")
-    deadline = time.monotonic() + 2
-    while time.monotonic() < deadline:
-        pub.poll_subscriptions()
-        time.sleep(0.02)
+    # a subscription after the cancel, on the same connection: once the publisher has read
+    # it, it has read and applied the cancel too (the status matches neither)
+    n = pub.subscriptions
+    wanted.sock.setsockopt(zmq.SUBSCRIBE, b"imud/imu0/raw")
+    assert until(lambda: pub.subscriptions == n + 1, pub=pub)
     pub.json("imu0", wire.STATUS, {"state": "streaming"})
     assert wanted.recv(300) is None
