@@ -55,10 +55,13 @@ import numpy as np
 from numba import njit
 
 from imud.native import name_os_thread, now_ns, poll, read, write
+from imud.ring import Wake
+from imud.security import LogLimiter, is_loopback_host
 
 log = logging.getLogger("imud.gate")
 
-MAX_FRAME = 1024          # bytes of a frame's body a peer may send (a READY with metadata ~100)
+MAX_FRAME = 1024          # bytes of a frame's body a peer may send (a READY with metadata ~100),
+                          # here and at the XPUB (imud.publisher: ZMQ_MAXMSGSIZE; CURVE's handshake ~300-600)
 FRAMES_PER_S = 1000       # frames read per second and peer (a client subscribes a few times)
 ALL_FRAMES_PER_S = 10000  # frames read per second from all peers (~3 % of a CPU)
 RESUME_FRAMES = 100       # a throttled peer is read again once this many frames are due (10 wakes/s)
@@ -66,6 +69,7 @@ REPEAT_GAP_S = 0.1        # s between two passes of one prefix on one connection
 OUT_LIMIT = 1 << 20       # bytes waiting for one peer before its XPUB connection is not read
 MAX_PEERS = 128           # 3 descriptors each (the gate's two, the XPUB's one)
 MAX_PEERS_PER_HOST = 32
+STOP_WAIT_S = 2.0         # close() waits this long for the thread
 _CHUNK = 1 << 16
 _GREETING = 64
 _SIGNATURE = 10
@@ -75,17 +79,14 @@ _READABLE = _IN | _ERR | _HUP         # recv tells which
 _EVENTS_KEEP = (1 << 48) - 1          # a struct pollfd word without its revents
 
 _CMD_PASS = {b"READY", b"PING", b"PONG", b"ERROR"}
+# accept(2): errors of the pending connection (it is gone, the next may be fine)
+_ACCEPT_GONE = {errno.ECONNABORTED, errno.EPROTO, errno.ENETDOWN, errno.EHOSTUNREACH,
+                errno.ENETUNREACH, errno.ENOPROTOOPT, errno.EHOSTDOWN, errno.ENONET,
+                errno.EOPNOTSUPP, errno.ETIMEDOUT, errno.EPERM}
 
 
 class Refused(Exception):
     """The peer sent what a subscriber does not: its connection is closed."""
-
-
-def _loopback(host: str) -> bool:
-    try:
-        return ipaddress.ip_address(host.split("%")[0]).is_loopback
-    except ValueError:
-        return False
 
 
 def bind_address(host: str) -> tuple[int, str]:
@@ -174,7 +175,7 @@ def pump(pfd, to, buf, res, deadline_ns, ts):
 
 
 class _Peer:
-    __slots__ = ("sock", "inner", "host", "inbuf", "to_inner", "to_peer", "sent", "greeted", "greeted_n", "from_inner",
+    __slots__ = ("sock", "inner", "host", "inbuf", "to_inner", "to_peer", "sent", "greeted_n", "from_inner",
                  "bucket", "throttled", "subs", "mask_peer", "mask_inner", "fast")
 
     def __init__(self, sock, inner, host, now):
@@ -183,7 +184,7 @@ class _Peer:
         self.to_inner = bytearray()    # parsed frames that pass, for the XPUB
         self.to_peer = bytearray()     # the XPUB's bytes for the peer, from ``sent`` on
         self.sent = 0
-        self.greeted, self.greeted_n = False, 0   # greeting done; its bytes passed so far
+        self.greeted_n = 0                        # the greeting's bytes passed so far (_GREETING: done)
         self.from_inner = 0                       # bytes the XPUB sent (counted to its greeting)
         self.bucket = _Bucket(FRAMES_PER_S, 2 * RESUME_FRAMES, now)
         self.throttled = False                    # out of tokens: not read until RESUME_FRAMES
@@ -195,13 +196,13 @@ class _Peer:
 class Gate:
     """Listens on ``host``:``port`` and serves each peer through the XPUB at ``ipc_path``.
 
-    ``prefixes``: every prefix of every topic (None: any prefix passes).
+    ``prefixes``: every prefix of every topic; no other passes.
     Counters (``counters()``): peers now, accepted, refused (connections closed
     for what the peer sent or for the limits), subscriptions passed and dropped,
     throttled (times a peer had to wait for its tokens).
     """
 
-    def __init__(self, host: str, port: int, ipc_path: str, prefixes: set[bytes] | None):
+    def __init__(self, host: str, port: int, ipc_path: str, prefixes: set[bytes]):
         family, addr = bind_address(host)
         self.listener = socket.socket(family, socket.SOCK_STREAM)
         self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -219,14 +220,15 @@ class Gate:
         self.prefixes = prefixes
         self.peers: dict[socket.socket, _Peer] = {}
         self.per_host: dict[str, int] = {}
-        self.stats = dict(peers=0, accepted=0, refused=0, passed=0, dropped=0, throttled=0)
-        self._wake_r, self._wake_w = socket.socketpair()
+        self.stats = dict(accepted=0, refused=0, passed=0, dropped=0, throttled=0)
+        self._wake = Wake()         # close() ends the pump's poll with it
         self._stop = False
         self._listen_again = None   # when accepting resumes after a failed accept
         self._throttled: set[_Peer] = set()
         self.budget = _Bucket(ALL_FRAMES_PER_S, 20 * RESUME_FRAMES, time.monotonic())   # all peers
         self._turn = 0
         self._current = None        # the peer being served (an unexpected error closes it)
+        self._said = LogLimiter()   # a peer reconnecting in a loop: a line a minute, not a flood
         # the pump's slots, rebuilt when a socket's wanted events change
         self._slots: list = []
         self._pfd = np.zeros(0, np.int64)
@@ -243,18 +245,31 @@ class Gate:
     def close(self) -> None:
         self._stop = True
         try:
-            self._wake_w.send(b"x")
+            self._wake.set()
         except OSError:
             pass
         if self.thread.is_alive():
-            self.thread.join(2.0)
+            self.thread.join(STOP_WAIT_S)
+            if self.thread.is_alive():   # its sockets are still in use: closing them under it
+                log.warning("data socket gate: its thread did not stop within %g s; its "
+                            "connections are left to the end of the process", STOP_WAIT_S)
+                return
         for p in list(self.peers.values()):
             self._drop(p)
-        for s in (self.listener, self._wake_r, self._wake_w):
-            s.close()
+        self.listener.close()
+        self._wake.close()
 
     def counters(self) -> dict:
-        return dict(self.stats, peers=len(self.peers))
+        return dict(peers=len(self.peers), **self.stats)
+
+    def _say(self, key, level: int, msg: str, *args, exc_info: bool = False) -> None:
+        """Log ``msg`` unless a line of ``key`` went out within REPEAT_LOG_S (imud.security:
+        a peer reconnecting in a loop must not flood the journal); the next line says how
+        many it stood for."""
+        quiet = self._said.due(key)
+        if quiet is not None:
+            log.log(level, msg + "%s", *args, f" ({quiet} more since the last such line)" if quiet else "",
+                    exc_info=exc_info)
 
     # ------------------------------------------------------------------ loop
     def _run(self) -> None:
@@ -263,8 +278,9 @@ class Gate:
             try:
                 self._once()
             except Exception:   # a fault of ours must not end the data socket: its peer goes
-                log.exception("data socket gate: unexpected error; closing that connection")
                 peer = self._current
+                self._say(("fault", peer.host if peer is not None else None), logging.ERROR,
+                          "data socket gate: unexpected error; closing that connection", exc_info=True)
                 if peer is not None:
                     self._drop(peer)
                 self._dirty = True
@@ -288,7 +304,7 @@ class Gate:
             elif what == "listener":
                 self._accept()
             elif what == "wake":
-                self._wake_r.recv(64)
+                self._wake.clear()
             elif what[0].sock in self.peers:
                 self._serve(what[0], what[1], int(self._res[1]))
         now = time.monotonic()
@@ -319,7 +335,7 @@ class Gate:
 
         if self._listen_again is None:
             add("listener", self.listener.fileno(), _IN)
-        add("wake", self._wake_r.fileno(), _IN)
+        add("wake", self._wake.fd, _IN)
         for peer in self.peers.values():
             if peer.mask_peer:
                 add((peer, "peer"), peer.sock.fileno(), peer.mask_peer)
@@ -343,7 +359,7 @@ class Gate:
             waits.append(w if w > 0.0 else min(p.bucket.wait(now, RESUME_FRAMES) for p in self._throttled))
         if self._listen_again is not None:
             waits.append(self._listen_again - now)
-        return max(0.001, min(waits)) if waits else None
+        return max(0.001, min(waits))
 
     def _accept(self) -> None:
         while True:
@@ -351,14 +367,18 @@ class Gate:
                 sock, addr = self.listener.accept()
             except (BlockingIOError, InterruptedError):
                 return
-            except OSError as exc:   # EMFILE and the like: no accepting for a second
+            except OSError as exc:
+                if exc.errno in _ACCEPT_GONE:
+                    continue   # that connection's own trouble: on to the next
+                # EMFILE, ENFILE, ENOBUFS, ENOMEM (or what never happens on a listener of
+                # ours, EBADF, EINVAL): no accepting for a second, rather than a busy loop
                 log.warning("data socket: accept failed, pausing 1 s: %s", exc)
                 self._listen_again = time.monotonic() + 1.0
                 self._dirty = True
                 return
             host = addr[0]
             if len(self.peers) >= MAX_PEERS or (self.per_host.get(host, 0) >= MAX_PEERS_PER_HOST
-                                                and not _loopback(host)):
+                                                and not is_loopback_host(host)):
                 self.stats["refused"] += 1
                 sock.close()
                 continue
@@ -366,7 +386,8 @@ class Gate:
                 inner = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
                 inner.connect(self.ipc_path)
             except OSError as exc:
-                log.warning("data socket: no connection to the publisher: %s", exc)
+                self._say(("publisher", None), logging.WARNING,
+                          "data socket: no connection to the publisher: %s", exc)
                 inner.close()
                 sock.close()
                 continue
@@ -382,8 +403,11 @@ class Gate:
     # ------------------------------------------------------------- one peer
     def _serve(self, peer: _Peer, side: str, mask: int) -> None:
         if mask & _READABLE:
+            # at most _CHUNK of the peer's bytes wait here unparsed (docs/protocol.md, "Limits");
+            # with none to spare it was not asked for more (_arm): a hang-up or an error came
+            room = _CHUNK if side == "inner" else _CHUNK - len(peer.inbuf)
             try:
-                data = (peer.inner if side == "inner" else peer.sock).recv(_CHUNK)
+                data = (peer.inner if side == "inner" else peer.sock).recv(room) if room > 0 else b""
             except (BlockingIOError, InterruptedError):
                 data = None
             except OSError:
@@ -392,27 +416,11 @@ class Gate:
                 self._drop(peer)
                 return
             if data and side == "inner":
-                if peer.from_inner >= _GREETING and peer.sent == len(peer.to_peer):
-                    self._pass_through(peer, data)   # the rows' path: nothing else to do
-                    return
                 peer.to_peer += data
                 peer.from_inner = min(_GREETING, peer.from_inner + len(data))
             elif data:
                 peer.inbuf += data
         self._step(peer)
-
-    def _pass_through(self, peer: _Peer, data: bytes) -> None:
-        """The XPUB's bytes straight on to a peer that has nothing waiting."""
-        try:
-            n = peer.sock.send(data)
-        except (BlockingIOError, InterruptedError):
-            n = 0
-        except OSError:
-            self._drop(peer)
-            return
-        if n < len(data):
-            peer.to_peer += memoryview(data)[n:]
-            self._arm(peer)
 
     def _step(self, peer: _Peer) -> None:
         """Parse what waits, send what can go, and set what to wait for."""
@@ -422,7 +430,8 @@ class Gate:
             self._flush_peer(peer)
         except Refused as exc:
             self.stats["refused"] += 1
-            log.info("data socket: closed the connection of %s: %s", peer.host, exc)
+            self._say(("refused", peer.host), logging.INFO,
+                      "data socket: closed the connection of %s: %s", peer.host, exc)
             self._drop(peer)
             return
         except OSError:
@@ -479,7 +488,7 @@ class Gate:
     # -------------------------------------------------------------- parsing
     def _parse(self, peer: _Peer) -> None:
         buf = peer.inbuf
-        if not peer.greeted:
+        if peer.greeted_n < _GREETING:
             # libzmq's pace (it closes a connection that sends it all at once): the
             # signature, the rest once the XPUB's signature and version are back, the
             # frames once its whole greeting is; checked as far as it has come
@@ -495,9 +504,8 @@ class Gate:
             if peer.greeted_n < _GREETING:
                 return
             del buf[:_GREETING]
-            peer.greeted = True
-        if peer.from_inner < _GREETING:
-            return
+        if peer.from_inner < _GREETING or peer.throttled:
+            return   # a throttled peer's frames wait for its turn (_once), counted once
         pos, now = 0, time.monotonic()
         mine, all_ = peer.bucket, self.budget
         mine.refill(now)
@@ -543,7 +551,7 @@ class Gate:
             self._subscription(peer, body[0] == 1, body[1:], raw, now)
 
     def _subscription(self, peer: _Peer, subscribe: bool, prefix: bytes, raw, now: float) -> None:
-        if self.prefixes is not None and prefix not in self.prefixes:
+        if prefix not in self.prefixes:
             self.stats["dropped"] += 1           # matches nothing this daemon sends
             return
         if subscribe:

@@ -21,7 +21,7 @@ CURVE the network talks to the gate (imud.gate), and the XPUB listens on a
 private ipc:// path behind it: libzmq keeps every prefix a peer sends in a
 trie, in the thread that sends the rows, and only the gate can keep a
 flood of them from it. Here, and alone where there is no gate (ipc://,
-CURVE): a frame longer than ``MAX_SUBSCRIPTION`` bytes ends that peer's
+CURVE): a frame longer than ``imud.gate.MAX_FRAME`` bytes ends that peer's
 connection in libzmq (ZMQ_MAXMSGSIZE); one pass reads at most
 ``SUB_BUDGET_S`` of subscriptions, so a flood never holds up the rows; equal
 prefixes of one pass are answered once, and a prefix gets at most one round
@@ -48,7 +48,7 @@ import numpy as np
 import zmq
 
 from imud import wire
-from imud.gate import Gate, private_ipc_path
+from imud.gate import MAX_FRAME, Gate, private_ipc_path
 from imud.security import apply_server, split_tcp
 
 log = logging.getLogger("imud.publisher")
@@ -58,28 +58,25 @@ _LAST = int(zmq.NOBLOCK)
 _F8 = np.dtype("<f8")
 _pack = wire.HEADER.pack
 
-MAX_SUBSCRIPTION = 1024   # bytes of any frame a peer sends (a subscription; the CURVE handshake
-                          # needs ~300-600); longer: libzmq ends that connection
 SUB_BUDGET_S = 0.005      # s of subscription reading per pass of the consumer
 LAST_VALUE_GAP_S = 0.1    # s: shortest time between two rounds of last values for one prefix
 
 
 class Publisher:
     def __init__(self, ctx: zmq.Context, endpoint: str, sndhwm: int, curve=None,
-                 simulated: set[str] | frozenset = frozenset(), devices=None, gate: bool = True):
+                 simulated: set[str] | frozenset = frozenset(), *, devices, gate: bool = True):
         self.sock = ctx.socket(zmq.XPUB)
         self.sock.linger = 0
         self.sock.sndhwm = sndhwm
         self.sock.setsockopt(zmq.XPUB_VERBOSE, 1)
         self.sock.setsockopt(zmq.XPUB_MANUAL, 1)
-        # every prefix of every topic this daemon can send (None: any, for a publisher of
-        # unknown devices): the subscriptions worth applying, here and in the gate
-        topics = [] if devices is None else \
-            [wire.topic(d, k) for d in devices for k in wire.KIND_NAMES if k != wire.HEARTBEAT] + \
+        # every prefix of every topic this daemon can send (``devices``: the names of its
+        # devices, always given, so no peer's prefix is let through unchecked): the
+        # subscriptions worth applying, here and in the gate
+        topics = [wire.topic(d, k) for d in devices for k in wire.KIND_NAMES if k != wire.HEARTBEAT] + \
             [wire.topic(wire.HEARTBEAT_DEVICE, wire.HEARTBEAT)]
-        self.prefixes = None if devices is None else \
-            {t[:k] for t in topics for k in range(len(t) + 1)}
-        self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_SUBSCRIPTION)
+        self.prefixes = {t[:k] for t in topics for k in range(len(t) + 1)}
+        self.sock.setsockopt(zmq.MAXMSGSIZE, MAX_FRAME)   # longer: libzmq ends that connection
         if curve is not None:
             apply_server(self.sock, curve)
         # without CURVE any peer may connect to a tcp:// endpoint: the gate (imud.gate) stands
@@ -94,9 +91,9 @@ class Publisher:
             try:
                 self.sock.bind("ipc://" + path)
                 self.gate = Gate(hp[0], 0 if hp[1] == "*" else int(hp[1]), path, self.prefixes)
-            except (OSError, zmq.ZMQError) as exc:
+            except (OSError, zmq.ZMQError):   # the gate's bind is Python's: an OSError
                 self.close()
-                raise zmq.ZMQError(getattr(exc, "errno", None) or 0, str(exc)) from None
+                raise
             self.endpoint = self.gate.endpoint
             self.gate.start()
         # devices whose messages carry FLAG_SIMULATED; the heartbeat does when any does
@@ -157,6 +154,10 @@ class Publisher:
             last += [(t, (h, p)) for t, h, p in self.native.last_values()]
         return last
 
+    def _last_topics(self) -> list:
+        """The topics of _last_values(), without copying their messages."""
+        return list(self._last) + (self.native.last_topics() if self.native is not None else [])
+
     def poll_subscriptions(self) -> None:
         """Answer new subscriptions with the last value of each matching topic (bounded
         work per call: see the module's docstring)."""
@@ -166,7 +167,7 @@ class Publisher:
             self._answer(time.monotonic())
 
     def _read_subscriptions(self) -> None:
-        recv, asked = self.sock.recv, self._asked
+        recv, asked, prefixes = self.sock.recv, self._asked, self.prefixes
         topics = None
         end = time.perf_counter() + SUB_BUDGET_S
         n = 0
@@ -176,18 +177,17 @@ class Publisher:
             except zmq.Again:
                 break
             n += 1
-            prefix = msg[1:]
-            if self.prefixes is not None and prefix not in self.prefixes:
-                pass   # matches nothing this daemon sends: never into the trie
-            elif msg[:1] == b"\x00":
-                self.sock.setsockopt(zmq.UNSUBSCRIBE, prefix)   # the last message's peer
-            elif msg[:1] == b"\x01":
-                self.sock.setsockopt(zmq.SUBSCRIBE, prefix)
-            if msg[:1] == b"\x01":
+            sub, prefix = msg[:1] == b"\x01", msg[1:]
+            if sub:
                 self.subscriptions += 1
-                if prefix not in asked:
+            # a prefix no topic has matches nothing this daemon sends: never into the trie;
+            # neither does what is not a subscription or a cancel (a data message of an XSUB)
+            if prefix in prefixes and (sub or msg[:1] == b"\x00"):
+                # for the peer of the message just read (ZMQ_XPUB_MANUAL)
+                self.sock.setsockopt(zmq.SUBSCRIBE if sub else zmq.UNSUBSCRIBE, prefix)
+                if sub and prefix not in asked:
                     if topics is None:
-                        topics = [t for t, _ in self._last_values()]
+                        topics = self._last_topics()
                     # only a prefix that some topic has gets a round (and a slot here)
                     if any(t.startswith(prefix) for t in topics):
                         asked[prefix] = None

@@ -3,9 +3,12 @@ spoken by hand, against a real Publisher in front of its XPUB."""
 
 from __future__ import annotations
 
+import errno
+import logging
 import os
 import socket
 import stat
+import threading
 import time
 
 import numpy as np
@@ -17,6 +20,7 @@ from imud import wire
 from imud.client import Subscriber
 from pubsub import first_message, until
 from imud.publisher import Publisher
+from imud.security import LogLimiter, is_loopback_host
 
 GREETING_30 = b"\xff" + bytes(8) + b"\x7f\x03\x00NULL" + bytes(16) + b"\x00" + bytes(31)
 READY_SUB = b"\x04\x19\x05READY\x0bSocket-Type\x00\x00\x00\x03SUB"
@@ -106,6 +110,26 @@ def test_what_a_subscriber_does_not_send_closes_that_connection_only(pub, what, 
     healthy.close()
 
 
+def test_a_peer_refused_in_a_loop_is_counted_every_time_and_logged_once_a_minute(pub, caplog):
+    caplog.set_level(logging.INFO, logger="imud.gate")
+    for _ in range(50):
+        c = raw_peer(pub, b"GET / HTTP/1.1\r\nHost: x\r\n\r\n")
+        assert closed_by_gate(c)
+        c.close()
+    assert until(lambda: pub.gate.counters()["refused"] == 50)
+    said = [r.getMessage() for r in caplog.records if r.name == "imud.gate"]
+    assert len(said) == 1 and "closed the connection of 127.0.0.1" in said[0], said
+
+
+def test_a_log_limiter_speaks_once_per_interval_and_then_tells_how_often_it_kept_quiet():
+    said = LogLimiter(every=60.0, most=2)
+    assert said.due("a", 0.0) == 0
+    assert [said.due("a", t) for t in (1.0, 2.0, 59.0)] == [None, None, None]
+    assert said.due("a", 60.0) == 3 and said.due("a", 61.0) is None
+    assert said.due("b", 61.0) == 0 and said.due("c", 200.0) == 0   # the quiet ones forgotten
+    assert said.due("a", 201.0) == 0
+
+
 def test_a_flood_is_read_at_the_frame_rate_and_held_in_tcp(pub):
     """...while rows flow to another subscriber all the time (they keep the gate's
     pump busy: a throttled peer must still be read again when its time comes)."""
@@ -139,6 +163,48 @@ def test_a_flood_is_read_at_the_frame_rate_and_held_in_tcp(pub):
     c.close()
 
 
+def test_a_throttled_peers_frames_wait_for_its_turn_and_its_wait_counts_once():
+    g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", {b"imud/"})
+    try:
+        peer = gate_mod._Peer(None, None, "192.0.2.1", time.monotonic())
+        peer.greeted_n = peer.from_inner = gate_mod._GREETING
+        peer.inbuf += frame(b"\x01imud/") * 3
+        peer.bucket.tokens = 0.0                  # out of tokens: throttled
+        g._parse(peer)
+        assert peer.throttled and g.stats["throttled"] == 1 and len(peer.inbuf) == 3 * 8
+        peer.bucket.tokens = peer.bucket.burst   # tokens again, but not its turn yet
+        for _ in range(5):                        # more of the XPUB's bytes for it, say
+            g._parse(peer)
+        assert g.stats["throttled"] == 1 and len(peer.inbuf) == 3 * 8 and not peer.to_inner
+    finally:
+        g.close()
+
+
+def test_a_peers_unparsed_bytes_stay_within_64_kib():
+    """docs/protocol.md, "Limits": nothing is buffered for a peer beyond 64 KiB."""
+    g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", {b"imud/"})
+    mine, theirs = socket.socketpair()
+    try:
+        theirs.setblocking(False)
+        sent = 0
+        while sent < 2 * gate_mod._CHUNK:
+            try:
+                sent += theirs.send(bytes(4096))
+            except BlockingIOError:
+                break
+        assert sent > gate_mod._CHUNK
+        peer = gate_mod._Peer(mine, socket.socket(socket.AF_UNIX), "192.0.2.1", time.monotonic())
+        peer.greeted_n = peer.from_inner = gate_mod._GREETING
+        peer.throttled = True                     # its frames wait: the bytes pile up
+        peer.inbuf += bytes(gate_mod._CHUNK - 100)
+        g.peers[mine] = peer
+        g._serve(peer, "peer", gate_mod._IN)
+        assert len(peer.inbuf) == gate_mod._CHUNK and not peer.mask_peer & gate_mod._IN
+    finally:
+        g.close()                                 # closes the peer's sockets too
+        theirs.close()
+
+
 def test_connections_beyond_the_limit_are_closed_at_once(pub, monkeypatch):
     monkeypatch.setattr(gate_mod, "MAX_PEERS", 3)
     peers = [raw_peer(pub) for _ in range(3)]
@@ -149,6 +215,58 @@ def test_connections_beyond_the_limit_are_closed_at_once(pub, monkeypatch):
     for c in peers + [extra]:
         c.close()
     assert until(lambda: pub.gate.counters()["peers"] == 0)
+
+
+@pytest.mark.parametrize("err, pauses", [
+    (errno.ECONNABORTED, False), (errno.EPROTO, False), (errno.ETIMEDOUT, False),
+    (errno.EMFILE, True), (errno.ENFILE, True), (errno.ENOBUFS, True), (errno.ENOMEM, True),
+])
+def test_accept_pauses_for_want_of_resources_not_for_a_connection_gone_while_pending(err, pauses):
+    g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", set())
+    real, calls = g.listener, []
+
+    class Listener:
+        def accept(self):
+            calls.append(1)
+            raise OSError(err, os.strerror(err)) if len(calls) == 1 else BlockingIOError()
+
+    g.listener = Listener()
+    try:
+        g._accept()
+        assert (g._listen_again is not None) == pauses
+        assert len(calls) == (1 if pauses else 2)   # a connection gone: on to the next at once
+    finally:
+        g.listener = real
+        g.close()
+
+
+@pytest.mark.parametrize("host, local", [
+    ("127.0.0.1", True), ("127.3.2.1", True), ("::1", True), ("::1%lo", True), ("localhost", True),
+    ("192.0.2.1", False), ("fe80::1%eth0", False), ("::", False), ("eth0", False),
+])
+def test_the_per_host_limit_spares_this_hosts_own_addresses_only(host, local):
+    assert is_loopback_host(host) is local
+
+
+def test_close_leaves_a_gate_thread_that_does_not_stop_its_sockets(monkeypatch, caplog):
+    monkeypatch.setattr(gate_mod, "STOP_WAIT_S", 0.1)
+    g = gate_mod.Gate("127.0.0.1", 0, "/nonexistent", set())
+    stuck, release = threading.Event(), threading.Event()
+
+    def once():
+        stuck.set()
+        release.wait(10)
+
+    g._once = once
+    g.start()
+    assert stuck.wait(5)
+    with caplog.at_level(logging.WARNING, "imud.gate"):
+        g.close()
+    assert "did not stop" in caplog.text and g.listener.fileno() >= 0   # not closed under it
+    release.set()
+    g.thread.join(5)
+    g.close()                                     # stopped now: closed
+    assert g.listener.fileno() == -1
 
 
 def test_bind_addresses_like_libzmq():
@@ -162,10 +280,10 @@ def test_bind_addresses_like_libzmq():
 def test_ipc_and_pub_gate_off_bind_the_xpub_itself(tmp_path):
     ctx = zmq.Context()
     try:
-        p = Publisher(ctx, f"ipc://{tmp_path}/pub", sndhwm=10)
+        p = Publisher(ctx, f"ipc://{tmp_path}/pub", sndhwm=10, devices=["imu0"])
         assert p.gate is None and p.endpoint == f"ipc://{tmp_path}/pub" and "gate" not in p.counters()
         p.close()
-        p = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=10, gate=False)   # daemon.pub_gate: false
+        p = Publisher(ctx, "tcp://127.0.0.1:*", sndhwm=10, devices=["imu0"], gate=False)   # daemon.pub_gate: false
         assert p.gate is None and "gate" not in p.counters()
         with Subscriber(p.endpoint, topics=("imud/",)) as sub:
             assert until(lambda: p.subscriptions == 1, pub=p)
